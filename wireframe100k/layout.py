@@ -1,0 +1,216 @@
+"""The files of one model (DATASET.md section 3): names, and byte-deterministic readers/writers.
+
+Every writer is atomic (a temporary name in the same folder, then ``os.replace``) so a crash never
+leaves a half-written file under a final name, and deterministic (same arrays, same bytes: no
+timestamps in PNG, EXR or NPZ), so a rebuilt model can be compared by hash.
+
+Arrays: ``rgb`` (H, W, 3) uint8 RGB order; ``depth`` (H, W) float32 metres, 0 where nothing is hit;
+``fg`` (H, W) bool or uint8; curve pixels ``yx`` (N, 2) uint16 and ``id`` (N,) uint16.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import zipfile
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+CURVES_FILE = "curves.json"
+SCENE_FILE = "scene.json"
+MESH_FILE = "mesh.ply"
+VIEW_SUFFIXES = ("rgb.png", "depth.exr", "fg.png", "curves.npz", "view.json")
+MODEL_FILES = (CURVES_FILE, SCENE_FILE, MESH_FILE)
+
+
+class LayoutError(ValueError):
+    """A file of the model layout is missing, unreadable or of the wrong shape."""
+
+
+def view_name(index: int, suffix: str) -> str:
+    """``view_name(3, "rgb.png") == "v003.rgb.png"``."""
+    return f"v{index:03d}.{suffix}"
+
+
+def view_indices(model_dir) -> list[int]:
+    """Indices of the views present in a model folder (those with a ``view.json``), sorted."""
+    out = []
+    for p in Path(model_dir).glob("v*.view.json"):
+        stem = p.name.split(".", 1)[0]
+        if stem[1:].isdigit():
+            out.append(int(stem[1:]))
+    return sorted(out)
+
+
+def _atomic_write(path, data: bytes) -> None:
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    with open(tmp, "wb") as f:
+        f.write(data)
+    os.replace(tmp, path)
+
+
+# --- encoders / decoders on bytes (shared by folder files and shard members) -------------------
+
+def encode_png(img: np.ndarray) -> bytes:
+    """PNG bytes of an (H, W) or (H, W, 3) uint8 image in RGB order."""
+    img = np.ascontiguousarray(img)
+    if img.dtype != np.uint8:
+        raise LayoutError(f"PNG image must be uint8, got {img.dtype}")
+    if img.ndim == 3:
+        img = cv2.cvtColor(img, cv2.COLOR_RGB2BGR)
+    ok, buf = cv2.imencode(".png", img, [cv2.IMWRITE_PNG_COMPRESSION, 3])
+    if not ok:
+        raise LayoutError("PNG encoding failed")
+    return buf.tobytes()
+
+
+def decode_png(data: bytes, channels: int) -> np.ndarray:
+    """Decode PNG bytes into (H, W) for ``channels=1`` or (H, W, 3) RGB for ``channels=3``."""
+    flag = cv2.IMREAD_GRAYSCALE if channels == 1 else cv2.IMREAD_COLOR
+    img = cv2.imdecode(np.frombuffer(data, np.uint8), flag)
+    if img is None:
+        raise LayoutError("not a decodable PNG")
+    return img if channels == 1 else cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+
+
+def encode_depth_exr(depth: np.ndarray) -> bytes:
+    """Single-channel float32 EXR (channel ``Z``, ZIP compression) bytes of an (H, W) depth map."""
+    import OpenEXR
+
+    depth = np.ascontiguousarray(depth, dtype=np.float32)
+    if depth.ndim != 2:
+        raise LayoutError(f"depth must be (H, W), got shape {depth.shape}")
+    header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
+    # OpenEXR's Python API writes to a path only; a private temp file keeps this function pure.
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as d:
+        p = os.path.join(d, "z.exr")
+        with OpenEXR.File(header, {"Z": depth}) as f:
+            f.write(p)
+        with open(p, "rb") as fh:
+            return fh.read()
+
+
+def decode_depth_exr(data: bytes) -> np.ndarray:
+    """(H, W) float32 from EXR bytes holding a channel ``Z``."""
+    import OpenEXR
+
+    try:
+        with OpenEXR.File(io.BytesIO(data)) as f:
+            ch = f.channels()
+            if "Z" not in ch:
+                raise LayoutError(f"EXR has no channel 'Z' (has {sorted(ch)})")
+            return np.asarray(ch["Z"].pixels, dtype=np.float32)
+    except LayoutError:
+        raise
+    except Exception as e:  # OpenEXR raises bare RuntimeErrors on corrupt data
+        raise LayoutError(f"not a readable EXR ({e})") from None
+
+
+def encode_curve_pixels(yx: np.ndarray, ids: np.ndarray) -> bytes:
+    """Deterministic NPZ bytes with ``yx`` (N, 2) uint16 and ``id`` (N,) uint16, sorted (id, y, x)."""
+    yx = np.asarray(yx).astype(np.uint16).reshape(-1, 2)
+    ids = np.asarray(ids).astype(np.uint16).reshape(-1)
+    if len(yx) != len(ids):
+        raise LayoutError(f"yx has {len(yx)} rows but id has {len(ids)}")
+    order = np.lexsort((yx[:, 1], yx[:, 0], ids))
+    buf = io.BytesIO()
+    # np.savez stamps the current time into the zip; fixed ZipInfo dates keep the bytes stable.
+    with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED) as z:
+        for name, arr in (("yx", yx[order]), ("id", ids[order])):
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = zipfile.ZIP_DEFLATED
+            a = io.BytesIO()
+            np.lib.format.write_array(a, np.ascontiguousarray(arr), allow_pickle=False)
+            z.writestr(info, a.getvalue())
+    return buf.getvalue()
+
+
+def decode_curve_pixels(data: bytes) -> tuple[np.ndarray, np.ndarray]:
+    """``yx`` (N, 2) uint16 and ``id`` (N,) uint16 from NPZ bytes."""
+    try:
+        with np.load(io.BytesIO(data), allow_pickle=False) as z:
+            yx, ids = z["yx"], z["id"]
+    except Exception as e:
+        raise LayoutError(f"not a readable curves.npz ({e})") from None
+    if yx.ndim != 2 or yx.shape[1:] != (2,) or ids.shape != (len(yx),):
+        raise LayoutError(f"curves.npz arrays have shapes yx {yx.shape}, id {ids.shape}")
+    return yx, ids
+
+
+def encode_json(obj) -> bytes:
+    """Canonical JSON bytes (indented, key order as given, trailing newline)."""
+    return (json.dumps(obj, indent=1) + "\n").encode()
+
+
+# --- folder-level API -------------------------------------------------------------------------
+
+def write_rgb(path, rgb: np.ndarray) -> None:
+    _atomic_write(path, encode_png(np.asarray(rgb, dtype=np.uint8)))
+
+
+def write_fg(path, fg: np.ndarray) -> None:
+    fg = np.asarray(fg)
+    _atomic_write(path, encode_png(np.where(fg > 0, 255, 0).astype(np.uint8)))
+
+
+def write_depth(path, depth: np.ndarray) -> None:
+    _atomic_write(path, encode_depth_exr(depth))
+
+
+def write_curve_pixels(path, yx, ids) -> None:
+    _atomic_write(path, encode_curve_pixels(yx, ids))
+
+
+def write_json(path, obj) -> None:
+    _atomic_write(path, encode_json(obj))
+
+
+def _read(path) -> bytes:
+    try:
+        return Path(path).read_bytes()
+    except FileNotFoundError:
+        raise LayoutError(f"{path}: missing") from None
+
+
+def read_rgb(path) -> np.ndarray:
+    return _with_path(path, lambda d: decode_png(d, 3))
+
+
+def read_fg(path) -> np.ndarray:
+    """Object mask as bool (H, W)."""
+    return _with_path(path, lambda d: decode_png(d, 1) > 127)
+
+
+def read_depth(path) -> np.ndarray:
+    return _with_path(path, decode_depth_exr)
+
+
+def read_curve_pixels(path) -> tuple[np.ndarray, np.ndarray]:
+    return _with_path(path, decode_curve_pixels)
+
+
+def read_json(path):
+    return _with_path(path, lambda d: json.loads(d))
+
+
+def _with_path(path, decode):
+    data = _read(path)
+    try:
+        return decode(data)
+    except (LayoutError, ValueError) as e:
+        raise LayoutError(f"{path}: {e}") from None
+
+
+def instance_masks(yx: np.ndarray, ids: np.ndarray, height: int, width: int):
+    """Dense instance masks from sparse curve pixels: (ids (Q,) int64 sorted, masks (Q, H, W) bool)."""
+    uniq = np.unique(ids).astype(np.int64)
+    masks = np.zeros((len(uniq), height, width), dtype=bool)
+    q = np.searchsorted(uniq, ids)
+    masks[q, yx[:, 0], yx[:, 1]] = True
+    return uniq, masks

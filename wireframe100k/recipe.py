@@ -1,0 +1,211 @@
+"""Recipes (DATASET.md section 5): the whole description of a split, and the one place for defaults.
+
+A recipe is YAML validated by the pydantic models below. Every stage takes the section it needs
+(``recipe.cad``, ``recipe.render``, ``recipe.cameras``, ...), so a default lives here and nowhere
+else. Unknown keys are refused, and a bad value names its key and the allowed values.
+
+Randomness: ``model_rng(recipe.seed, model_id)`` is the only source of random numbers for a model.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+from typing import Literal, Optional
+
+import numpy as np
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from .errors import RecipeError
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+def _range(lo: float, hi: float):
+    return Field(default=(lo, hi), description="[min, max]")
+
+
+class SourceConfig(_Section):
+    """Where the models come from.
+
+    - ``procedural``: cadquery parts, ids ``proc-<seed>`` for seeds ``first_seed .. first_seed+count-1``;
+    - ``step_dir``: every ``*.step`` / ``*.stp`` under ``path``, id = file stem;
+    - ``abc``: the ABC chunk layout under ``path`` (``<chunk>/<model id>/<model id>_<hash>_step_000.step``
+      beside ``..._features_000.yml``), chunks listed in ``chunks``.
+    """
+
+    kind: Literal["procedural", "step_dir", "abc"] = "procedural"
+    path: Optional[str] = None
+    count: int = Field(default=8, ge=1)
+    first_seed: int = Field(default=0, ge=0)
+    chunks: list[str] = Field(default_factory=list)
+    ids_file: Optional[str] = Field(default=None, description="a text file of model ids, one a line")
+    limit: Optional[int] = Field(default=None, ge=1, description="at most this many models")
+
+    @model_validator(mode="after")
+    def _needs_path(self):
+        if self.kind in ("step_dir", "abc") and not self.path:
+            raise ValueError(f"source.path is required when source.kind is {self.kind!r}")
+        return self
+
+
+class CadConfig(_Section):
+    """B-rep reading, normalisation (DATASET.md section 1) and triangulation."""
+
+    object_size: float = Field(default=1.0, gt=0, description="largest bbox side in the world, m")
+    bezier_tolerance: float = Field(default=1e-4, gt=0, description="fraction of object size")
+    mesh_linear_deflection: float = Field(default=5e-4, gt=0, description="fraction of object size")
+    mesh_angular_deflection: float = Field(default=0.2, gt=0, description="radians")
+    sharp_angle_deg: float = Field(default=10.0, gt=0, lt=180,
+                                   description="dihedral angle above which an edge is a crease")
+    sharp_source: Literal["auto", "geometry", "abc"] = Field(
+        default="auto", description="auto: ABC's flags when its features file is beside the STEP")
+
+
+class ViewsConfig(_Section):
+    count: int = Field(default=50, ge=1, le=999)
+    width: int = Field(default=512, ge=8, le=8192)
+    height: int = Field(default=512, ge=8, le=8192)
+
+
+class CameraConfig(_Section):
+    """Camera sampling around the object's bounding-box centre (angles in degrees)."""
+
+    distance: tuple[float, float] = _range(1.5, 3.5)
+    elevation_deg: tuple[float, float] = _range(25.0, 65.0)
+    roll_deg: tuple[float, float] = _range(0.0, 0.0)
+    fov_deg: tuple[float, float] = Field(default=(40.0, 40.0), description="horizontal FOV range")
+    stratified_azimuth: bool = True
+    transforms_file: Optional[str] = Field(default=None, description="explicit NeRF transforms.json")
+
+
+class RenderConfig(_Section):
+    engine: Literal["cycles"] = "cycles"
+    device: Literal["cpu", "gpu", "auto"] = Field(default="cpu", description="auto: CUDA/OptiX if present")
+    samples: int = Field(default=16, ge=1)
+    adaptive_threshold: float = Field(default=0.05, ge=0, description="0 disables adaptive sampling")
+    denoise: bool = False
+    max_bounces: int = Field(default=4, ge=0)
+    threads: int = Field(default=0, ge=0, description="0: let the executor decide")
+    models_per_worker: int = Field(default=50, ge=1, description="worker replaced after this many")
+    worker_memory_mb: int = Field(default=6000, ge=256, description="worker replaced above this RSS")
+
+
+class LightingConfig(_Section):
+    hdri_probability: float = Field(default=0.8, ge=0, le=1, description="when HDRIs are available")
+    hdri_strength: tuple[float, float] = _range(0.6, 1.6)
+    sun_strength: tuple[float, float] = _range(1.0, 4.0)
+    sun_elevation_deg: tuple[float, float] = _range(15.0, 75.0)
+    extra_lights: tuple[int, int] = _range(0, 2)
+    color_temperature_k: tuple[float, float] = _range(3500.0, 7500.0)
+
+
+class MaterialConfig(_Section):
+    metallic_probability: float = Field(default=0.5, ge=0, le=1)
+    roughness: tuple[float, float] = _range(0.15, 0.8)
+    clearcoat_probability: float = Field(default=0.2, ge=0, le=1)
+    texture_probability: float = Field(default=0.6, ge=0, le=1)
+
+
+class GroundConfig(_Section):
+    enabled: bool = True
+    size: float = Field(default=40.0, gt=0, description="side of the ground plane, m")
+    texture_probability: float = Field(default=0.7, ge=0, le=1)
+
+
+class AssetsConfig(_Section):
+    cache_dir: Optional[str] = Field(default=None, description="downloaded HDRIs and textures")
+    split: Literal["train", "val", "test"] = "train"
+    required: list[str] = Field(default_factory=list, description="asset names that must be present")
+
+
+class MaskConfig(_Section):
+    width_px: float = Field(default=2.0, gt=0, description="line width of curve masks, pixels")
+    curves: Literal["sharp", "non_seam", "all"] = "sharp"
+    min_visible_px: float = Field(default=4.0, ge=0, description="drop a curve from a view below this")
+
+
+class ShardConfig(_Section):
+    models_per_shard: int = Field(default=8, ge=1)
+
+
+class Recipe(_Section):
+    name: str
+    seed: int = 0
+    source: SourceConfig = SourceConfig()
+    cad: CadConfig = CadConfig()
+    views: ViewsConfig = ViewsConfig()
+    cameras: CameraConfig = CameraConfig()
+    render: RenderConfig = RenderConfig()
+    lighting: LightingConfig = LightingConfig()
+    materials: MaterialConfig = MaterialConfig()
+    ground: GroundConfig = GroundConfig()
+    assets: AssetsConfig = AssetsConfig()
+    masks: MaskConfig = MaskConfig()
+    shards: ShardConfig = ShardConfig()
+
+    def canonical_json(self) -> str:
+        return json.dumps(self.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
+
+    @property
+    def hash(self) -> str:
+        """sha256 of the canonical JSON of the validated recipe (defaults filled in)."""
+        return hashlib.sha256(self.canonical_json().encode()).hexdigest()
+
+    def with_overrides(self, **sections) -> "Recipe":
+        """A copy with some fields of some sections replaced: ``with_overrides(views={"count": 4})``."""
+        data = self.model_dump()
+        for key, value in sections.items():
+            if isinstance(value, dict):
+                data[key] = {**data[key], **value}
+            else:
+                data[key] = value
+        return parse_recipe(data, where="overrides")
+
+
+def _format_validation(e: ValidationError, where: str) -> str:
+    lines = []
+    for err in e.errors():
+        key = ".".join(str(p) for p in err["loc"]) or "(top level)"
+        msg = err["msg"]
+        if err["type"] == "extra_forbidden":
+            msg = "unknown key"
+        lines.append(f"  {key}: {msg}")
+    return f"{where}: invalid recipe\n" + "\n".join(lines)
+
+
+def parse_recipe(data, where: str = "recipe") -> Recipe:
+    if not isinstance(data, dict):
+        raise RecipeError(f"{where}: a recipe must be a YAML mapping, got {type(data).__name__}")
+    try:
+        return Recipe.model_validate(data)
+    except ValidationError as e:
+        raise RecipeError(_format_validation(e, where)) from None
+
+
+def load_recipe(path) -> Recipe:
+    """Read and validate a recipe YAML file, or raise ``RecipeError`` naming the bad key."""
+    path = Path(path)
+    try:
+        data = yaml.load(path.read_text(), Loader=yaml.CSafeLoader)
+    except FileNotFoundError:
+        raise RecipeError(f"{path}: recipe file not found") from None
+    except yaml.YAMLError as e:
+        raise RecipeError(f"{path}: not valid YAML ({e})") from None
+    return parse_recipe(data, where=str(path))
+
+
+def model_seed(recipe_seed: int, model_id: str) -> int:
+    """A 64-bit seed from (recipe seed, model id) alone, stable across machines and Python runs."""
+    h = hashlib.sha256(f"{int(recipe_seed)}:{model_id}".encode()).digest()
+    return int.from_bytes(h[:8], "little")
+
+
+def model_rng(recipe_seed: int, model_id: str, stream: str = "") -> np.random.Generator:
+    """The generator for one model (and optionally one named stream of it, e.g. "cameras")."""
+    seed = model_seed(recipe_seed, f"{model_id}/{stream}" if stream else model_id)
+    return np.random.default_rng(seed)
