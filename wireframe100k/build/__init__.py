@@ -1,0 +1,1 @@
+"""Split builder: recipes to shards, executors, manifest, verify, status, export."""
