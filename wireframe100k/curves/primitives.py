@@ -261,6 +261,8 @@ class BezierChain(Curve):
 
 
 CURVE_TYPES: dict[str, type[Curve]] = {c.type: c for c in (Line, Ellipse, BezierChain)}
+# Integer class of each curve type, shared by the loader, the model and the fitting module.
+CURVE_CLASS_IDS: dict[str, int] = {"line": 0, "ellipse": 1, "bezier": 2}
 
 
 def sample_curves(curves, spacing: float) -> tuple[np.ndarray, np.ndarray]:
