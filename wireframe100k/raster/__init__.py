@@ -1,0 +1,1 @@
+"""Rasterisation (numpy / OpenCV, no bpy): a z-buffer, occlusion-aware curve masks, label QA."""
