@@ -62,8 +62,12 @@ def tar_bytes(members: Iterable[tuple[str, bytes]]) -> bytes:
 def write_shard(out_url: str, index: int, models: Iterable[tuple[str, str | Path]]) -> ShardInfo:
     """Pack model folders ``(model_id, dir)`` into ``<out_url>/shard-NNNNNN.tar`` atomically."""
     models = list(models)
-    members = [m for model_id, d in models for m in model_members(model_id, d)]
-    data = tar_bytes(members)
+    data = tar_bytes(m for model_id, d in models for m in model_members(model_id, d))
+    return write_shard_bytes(out_url, index, data, [model_id for model_id, _ in models])
+
+
+def write_shard_bytes(out_url: str, index: int, data: bytes, model_ids) -> ShardInfo:
+    """Write ready tar bytes as shard ``index`` under ``out_url``: a temporary name, then rename."""
     name = shard_name(index)
     fs, root = fsspec.core.url_to_fs(out_url)
     fs.makedirs(root, exist_ok=True)
@@ -73,4 +77,4 @@ def write_shard(out_url: str, index: int, models: Iterable[tuple[str, str | Path
         f.write(data)
     fs.mv(tmp, final)
     return ShardInfo(name=name, sha256=hashlib.sha256(data).hexdigest(), bytes=len(data),
-                     model_ids=tuple(m for m, _ in models))
+                     model_ids=tuple(model_ids))

@@ -1,0 +1,170 @@
+"""CLI: ``build``, ``render``, ``status``, ``verify``, ``export``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from ..errors import BuildError
+from ..recipe import load_recipe
+
+RECIPES_DIR = Path(__file__).resolve().parents[2] / "recipes"
+
+
+def _csv_ints(text: str) -> list[int]:
+    try:
+        return [int(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated shard numbers, got {text!r}")
+
+
+def _csv(text: str) -> list[str]:
+    return [x.strip() for x in text.split(",") if x.strip()]
+
+
+def register(sub) -> None:
+    p = sub.add_parser("build", help="build (or resume) a split from a recipe",
+                       description="Build a split into OUT. Running it again resumes: finished "
+                                   "shards are skipped, unfinished ones rebuilt.")
+    p.add_argument("recipe", help="recipe YAML (e.g. recipes/smoke.yaml)")
+    p.add_argument("--out", required=True, help="output folder or fsspec URL (s3://..., memory://...)")
+    p.add_argument("--executor", choices=["local", "ray", "slurm"], default="local")
+    p.add_argument("--workers", type=int, default=1, help="parallel shard workers (local, ray)")
+    p.add_argument("--threads", type=int, default=0,
+                   help="render threads per worker (default: recipe, else cores / workers)")
+    p.add_argument("--shards", type=_csv_ints, help="rebuild exactly these shards, e.g. 3,7")
+    p.add_argument("--models", type=_csv, help="rebuild exactly these models, e.g. proc-000001")
+    p.add_argument("--overwrite", action="store_true", help="rebuild a folder made from another recipe")
+    p.add_argument("--ray-address", help="join this Ray cluster ('auto' for the running one)")
+    p.add_argument("--gpus", type=float, default=0.0, help="GPUs per shard task (ray, slurm)")
+    p.add_argument("--retries", type=int, default=2, help="retries of a shard whose worker died")
+    p.add_argument("--slurm-partition")
+    p.add_argument("--slurm-time", type=int, default=240, help="minutes per shard task")
+    p.add_argument("--slurm-cluster", default=None,
+                   help="submitit cluster: default auto (Slurm), 'local' for local processes")
+    p.add_argument("--slurm-folder", help="submitit logs (default: OUT/_slurm when OUT is local)")
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(func=cmd_build)
+
+    p = sub.add_parser("render", help="build one model into an unpacked folder (all files of DATASET.md s.3)")
+    p.add_argument("input", help="a STEP file, an ABC features YAML (with --mesh), or procedural:<seed>")
+    p.add_argument("--out", required=True, help="model folder to write")
+    p.add_argument("--mesh", help="the OBJ/STL mesh of an ABC features YAML")
+    p.add_argument("--recipe", default=str(RECIPES_DIR / "demo.yaml"),
+                   help="recipe for every setting not given here (default: recipes/demo.yaml)")
+    p.add_argument("--views", type=int)
+    p.add_argument("--resolution", type=int, nargs=2, metavar=("W", "H"))
+    p.add_argument("--samples", type=int)
+    p.add_argument("--cameras", help="explicit cameras: a NeRF/Blender transforms.json")
+    p.add_argument("--seed", type=int, help="recipe seed")
+    p.add_argument("--threads", type=int, default=0)
+    p.set_defaults(func=cmd_render)
+
+    p = sub.add_parser("status", help="summarise a build in progress or finished")
+    p.add_argument("dir")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.set_defaults(func=cmd_status)
+
+    p = sub.add_parser("verify", help="check a split: checksums, files, parsing, ids, label QA")
+    p.add_argument("dir")
+    p.add_argument("--json", help="also write the report here")
+    p.add_argument("--no-qa", action="store_true", help="skip the label QA")
+    p.set_defaults(func=cmd_verify)
+
+    p = sub.add_parser("export", help="export one model for other tools")
+    p.add_argument("format", choices=["nerf"], help="nerf: the ABC-NEF / NeRF-synthetic layout")
+    p.add_argument("dir", help="a split folder or an unpacked model folder")
+    p.add_argument("--model", help="model id (needed for a split folder)")
+    p.add_argument("--out", required=True)
+    p.set_defaults(func=cmd_export)
+
+
+def cmd_build(args) -> int:
+    from .builder import build_split
+    from .executors import LocalExecutor, RayExecutor, SlurmExecutor, threads_per_worker
+
+    recipe = load_recipe(args.recipe)
+    recipe_text = Path(args.recipe).read_text()
+    if args.shards and args.models:
+        raise BuildError("give --shards or --models, not both")
+    workers = max(1, args.workers)
+    threads = threads_per_worker(workers, args.threads or recipe.render.threads)
+    if args.executor == "local":
+        executor = LocalExecutor(workers=workers)
+    elif args.executor == "ray":
+        executor = RayExecutor(address=args.ray_address, workers=workers, threads=threads,
+                               gpus=args.gpus, retries=args.retries)
+    else:
+        folder = args.slurm_folder
+        if folder is None:
+            if "://" in args.out:
+                raise BuildError("--executor slurm with a remote --out needs --slurm-folder for its logs")
+            folder = str(Path(args.out) / "_slurm")
+        executor = SlurmExecutor(folder=folder, partition=args.slurm_partition,
+                                 timeout_min=args.slurm_time, cpus=threads, gpus=int(args.gpus),
+                                 retries=args.retries, cluster=args.slurm_cluster)
+    summary = build_split(recipe, recipe_text, args.out, executor, threads, shards=args.shards,
+                          models=args.models, overwrite=args.overwrite,
+                          show_progress=not args.no_progress)
+    print(f"{recipe.name}: built {len(summary.shards_built)} shard(s), skipped "
+          f"{len(summary.shards_skipped)} done; {summary.models_ok} model(s) ok, "
+          f"{summary.models_failed} failed, {summary.views} views in {summary.seconds:.1f} s -> {args.out}")
+    if summary.shards_lost:
+        print(f"shards not built (their workers died): {summary.shards_lost}; run the build again",
+              file=sys.stderr)
+        return 1
+    return 0
+
+
+def cmd_render(args) -> int:
+    from .single import render_single
+
+    recipe = load_recipe(args.recipe)
+    over: dict = {}
+    views = {}
+    if args.views:
+        views["count"] = args.views
+    if args.resolution:
+        views.update(width=args.resolution[0], height=args.resolution[1])
+    if views:
+        over["views"] = views
+    if args.samples:
+        over["render"] = {"samples": args.samples}
+    if args.cameras:
+        over["cameras"] = {"transforms_file": args.cameras}
+    if args.seed is not None:
+        over["seed"] = args.seed
+    if over:
+        recipe = recipe.with_overrides(**over)
+    result = render_single(args.input, args.out, recipe, mesh=args.mesh, threads=args.threads)
+    times = ", ".join(f"{k} {v:.1f}s" for k, v in result.stage_seconds.items())
+    print(f"{result.model_id}: {result.views} views -> {args.out} ({times})")
+    return 0
+
+
+def cmd_status(args) -> int:
+    from .status import format_status, split_status
+
+    st = split_status(args.dir)
+    print(json.dumps(st, indent=1) if args.json else format_status(st))
+    return 0
+
+
+def cmd_verify(args) -> int:
+    from .verify import format_report, verify_split
+
+    report = verify_split(args.dir, qa=not args.no_qa)
+    print(format_report(report))
+    if args.json:
+        Path(args.json).write_text(json.dumps(report, indent=1))
+    return 0 if report["ok"] else 1
+
+
+def cmd_export(args) -> int:
+    from .export import export_nerf
+
+    out = export_nerf(args.dir, args.out, model_id=args.model)
+    print(f"exported {out['model_id']}: {out['views']} views -> {args.out}")
+    return 0

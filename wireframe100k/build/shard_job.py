@@ -1,0 +1,155 @@
+"""One shard: build its models, pack the tar, write its record. The unit every executor runs.
+
+A shard job is self-contained (recipe, shard index, model specs, output URL), so a local process,
+a Ray task or a Slurm array task runs the same function. It writes, in this order:
+
+1. the tar, under a temporary name, renamed when complete (``shards.write_shard``);
+2. its record ``_shards/shard-NNNNNN.json`` (ShardInfo, per-model stage times, QA figures and
+   failures), also atomically.
+
+A shard counts as done only when its record exists and names the tar's sha256, so a job killed at
+any point leaves either nothing or a complete shard (temporary files are swept on the next build).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import tarfile
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import fsspec
+
+from ..layout import encode_json
+from ..recipe import Recipe
+from .pipeline import ModelResult, build_model
+from .shards import model_members, shard_name, tar_bytes, write_shard_bytes
+
+RECORDS_DIR = "_shards"
+
+
+def record_name(index: int) -> str:
+    return f"{RECORDS_DIR}/{shard_name(index)[:-4]}.json"
+
+
+@dataclass(frozen=True)
+class ShardJob:
+    """Everything a worker needs to build one shard; picklable for process pools, Ray and Slurm."""
+
+    recipe: Recipe
+    index: int
+    specs: tuple  # cad.ModelSpec, in shard order
+    out_url: str
+    threads: int = 1
+    only_models: frozenset[str] | None = None  # rebuild these; copy the others from the old tar
+
+    @property
+    def model_ids(self) -> list[str]:
+        return [s.model_id for s in self.specs]
+
+
+def _write_atomic(fs, path: str, data: bytes) -> None:
+    tmp = f"{path}.tmp-{os.getpid()}"
+    with fs.open(tmp, "wb") as f:
+        f.write(data)
+    fs.mv(tmp, path)
+
+
+def _old_members(fs, path: str) -> dict[str, list[tuple[str, bytes]]]:
+    """Members of an existing shard grouped by model id (for a partial rebuild)."""
+    out: dict[str, list[tuple[str, bytes]]] = {}
+    with fs.open(path, "rb") as f, tarfile.open(fileobj=f, mode="r:") as tar:
+        for m in tar.getmembers():
+            out.setdefault(m.name.split(".", 1)[0], []).append((m.name, tar.extractfile(m).read()))
+    return out
+
+
+def run_shard_job(job: ShardJob, progress=None) -> dict:
+    """Build one shard and return its record (also written to ``_shards/``).
+
+    ``progress``, if given, is called as ``progress(model_id, views, failed)`` after each model.
+    """
+    from ..render import RenderWorker
+
+    fs, root = fsspec.core.url_to_fs(job.out_url)
+    root = root.rstrip("/")
+    fs.makedirs(f"{root}/{RECORDS_DIR}", exist_ok=True)
+    t_start = time.time()
+    results: list[ModelResult] = []
+    old, old_record = {}, None
+    if job.only_models is not None and fs.exists(f"{root}/{shard_name(job.index)}"):
+        old = _old_members(fs, f"{root}/{shard_name(job.index)}")
+        old_record = read_record(fs, root, job.index)
+    with tempfile.TemporaryDirectory(prefix=f"wf100k-shard{job.index:06d}-") as work:
+        with RenderWorker(job.recipe.render, threads=job.threads) as worker:
+            for spec in job.specs:
+                if job.only_models is not None and spec.model_id not in job.only_models \
+                        and spec.model_id in old:
+                    continue
+                r = build_model(spec, job.recipe, Path(work) / spec.model_id, worker)
+                results.append(r)
+                if progress is not None:
+                    progress(spec.model_id, r.views, not r.ok)
+        built = {r.model_id: r for r in results}
+        members, packed = [], []
+        t_pack = time.perf_counter()
+        for spec in job.specs:
+            r = built.get(spec.model_id)
+            if r is None:
+                if spec.model_id in old:
+                    members += old[spec.model_id]
+                    packed.append(spec.model_id)
+            elif r.ok:
+                members += model_members(spec.model_id, r.model_dir)
+                packed.append(spec.model_id)
+        data = tar_bytes(members)
+        info = write_shard_bytes(job.out_url, job.index, data, packed)
+        pack_seconds = time.perf_counter() - t_pack
+        for r in results:
+            if r.ok:
+                r.stage_seconds["pack"] = pack_seconds / max(1, len(packed))
+            if r.model_dir is not None:
+                shutil.rmtree(r.model_dir, ignore_errors=True)
+    models = {r.model_id: {"stage_seconds": r.stage_seconds, "views": r.views, "qa": r.qa}
+              for r in results if r.ok}
+    failures = [r.failure.to_dict() for r in results if not r.ok]
+    if old_record is not None:  # models copied from the old tar keep their old figures
+        models = {**{m: v for m, v in old_record["models"].items() if m not in built}, **models}
+        failures += [f for f in old_record["failures"] if f["model_id"] not in built]
+    record = {
+        "shard": info.to_dict(),
+        "recipe_hash": job.recipe.hash,
+        "models": {m: models[m] for m in packed if m in models},
+        "failures": failures,
+        "wall_seconds": time.time() - t_start,
+        "host": os.uname().nodename,
+    }
+    _write_atomic(fs, f"{root}/{record_name(job.index)}", encode_json(record))
+    return record
+
+
+def record_is_valid(fs, root: str, record: dict) -> bool:
+    """The record's tar exists with the recorded size (cheap; ``verify`` checks the sha256)."""
+    path = f"{root}/{record['shard']['name']}"
+    return fs.exists(path) and fs.size(path) == record["shard"]["bytes"]
+
+
+def sha256_file(fs, path: str) -> str:
+    h = hashlib.sha256()
+    with fs.open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def read_record(fs, root: str, index: int) -> dict | None:
+    path = f"{root}/{record_name(index)}"
+    if not fs.exists(path):
+        return None
+    with fs.open(path, "rb") as f:
+        return json.loads(f.read())

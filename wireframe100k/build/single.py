@@ -1,0 +1,43 @@
+"""One model into an unpacked folder: what ``wireframe100k render`` does."""
+
+from __future__ import annotations
+
+import os
+import shutil
+from pathlib import Path
+
+from ..errors import BuildError
+from ..recipe import Recipe
+from .executors import threads_per_worker
+from .pipeline import ModelResult, build_model
+
+
+def render_single(input_text: str, out_dir, recipe: Recipe, mesh: str | None = None,
+                  threads: int = 0) -> ModelResult:
+    """Build ``input_text`` (as for ``wireframe100k curves``) into ``out_dir``.
+
+    The model is built in a temporary folder beside ``out_dir`` and renamed into place when every
+    stage has passed, so ``out_dir`` is either the complete model or untouched.
+    """
+    from ..cad import spec_from_input
+    from ..render import RenderWorker
+
+    out_dir = Path(out_dir)
+    try:
+        out_dir.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise BuildError(f"cannot create the output folder ({e.strerror})", path=out_dir.parent) from None
+    if not os.access(out_dir.parent, os.W_OK):
+        raise BuildError("output folder is not writable", path=out_dir.parent)
+    spec = spec_from_input(input_text, mesh=mesh)
+    tmp = out_dir.with_name(f".{out_dir.name}.tmp-{os.getpid()}")
+    with RenderWorker(recipe.render, threads=threads_per_worker(1, threads or recipe.render.threads)) as w:
+        result = build_model(spec, recipe, tmp, w)
+    if not result.ok:
+        f = result.failure
+        raise BuildError(f"{spec.model_id} failed at stage '{f.stage}': {f.message}", stage=f.stage)
+    if out_dir.exists():
+        shutil.rmtree(out_dir)
+    os.replace(tmp, out_dir)
+    result.model_dir = out_dir
+    return result

@@ -1,0 +1,83 @@
+"""``wireframe100k status DIR``: a build in progress or finished, from its manifest and records.
+
+Shard records are read too, so a build still running (whose manifest lags by one shard) or one
+whose driver died after workers finished is reported as it really stands.
+"""
+
+from __future__ import annotations
+
+import json
+from collections import Counter
+
+import fsspec
+
+from ..errors import BuildError
+from .builder import FAILURES, MANIFEST
+from .shard_job import RECORDS_DIR
+from .shards import TMP_MARK
+
+
+def split_status(url: str) -> dict:
+    fs, root = fsspec.core.url_to_fs(url)
+    root = root.rstrip("/")
+    path = f"{root}/{MANIFEST}"
+    if not fs.exists(path):
+        raise BuildError("no manifest.json: not a split folder, or its build has not started", path=url)
+    with fs.open(path, "rb") as f:
+        manifest = json.loads(f.read())
+    records = []
+    if fs.exists(f"{root}/{RECORDS_DIR}"):
+        for p in sorted(fs.ls(f"{root}/{RECORDS_DIR}", detail=False)):
+            if p.endswith(".json") and TMP_MARK not in p:
+                with fs.open(p, "rb") as f:
+                    rec = json.loads(f.read())
+                if rec.get("recipe_hash") == manifest["recipe_hash"]:
+                    records.append(rec)
+    failures = [f for r in records for f in r["failures"]]
+    stage_seconds: Counter = Counter()
+    models = views = 0
+    for r in records:
+        models += len(r["shard"]["model_ids"])
+        for m in r["models"].values():
+            views += m["views"]
+            stage_seconds.update(m["stage_seconds"])
+    wall = sum(r["wall_seconds"] for r in records)
+    temporaries = [p for p in fs.ls(root, detail=False) if TMP_MARK in p.rsplit("/", 1)[-1]]
+    return {
+        "dir": url,
+        "recipe": manifest["recipe_parsed"]["name"],
+        "recipe_hash": manifest["recipe_hash"],
+        "shards_done": len(records),
+        "shards_planned": manifest["shards_planned"],
+        "complete": len(records) == manifest["shards_planned"],
+        "models": models,
+        "views": views,
+        "failed": len(failures),
+        "failures_by_stage": dict(Counter(f["stage"] for f in failures)),
+        "stage_seconds": dict(stage_seconds),
+        "worker_seconds": wall,
+        "views_per_worker_second": views / wall if wall else 0.0,
+        "in_progress_temporaries": len(temporaries),
+        "failures_file": f"{url.rstrip('/')}/{FAILURES}",
+    }
+
+
+def format_status(st: dict) -> str:
+    lines = [
+        f"{st['dir']}: recipe '{st['recipe']}' ({st['recipe_hash'][:12]})",
+        f"  shards   {st['shards_done']} / {st['shards_planned']} done"
+        + ("" if st["complete"] else "  (incomplete: run the same build again to resume)"),
+        f"  models   {st['models']} built, {st['failed']} failed, {st['views']} views",
+    ]
+    if st["failures_by_stage"]:
+        lines.append("  failures " + ", ".join(f"{k}: {v}" for k, v in sorted(st["failures_by_stage"].items()))
+                     + f"  (see {st['failures_file']})")
+    total = sum(st["stage_seconds"].values())
+    if total:
+        lines.append("  time per stage (worker seconds):")
+        for stage, s in sorted(st["stage_seconds"].items(), key=lambda kv: -kv[1]):
+            lines.append(f"    {stage:<8} {s:9.1f} s  {100 * s / total:5.1f} %")
+        lines.append(f"  throughput {st['views_per_worker_second']:.3f} views per worker-second")
+    if st["in_progress_temporaries"]:
+        lines.append(f"  {st['in_progress_temporaries']} shard(s) being written now")
+    return "\n".join(lines)

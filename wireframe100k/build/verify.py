@@ -1,0 +1,176 @@
+"""``wireframe100k verify DIR``: check a split end to end and report every problem found.
+
+Checks: each shard's size and sha256 against the manifest; that each shard holds exactly the
+manifest's models and each model all its files (DATASET.md section 3); that every file parses;
+that image, depth, mask and camera sizes agree; that every curve id in a mask exists in
+``curves.json`` and the ``visible`` counts match the mask; no temporary files left; then the label
+QA over every model.
+"""
+
+from __future__ import annotations
+
+import json
+import tarfile
+import tempfile
+from collections import defaultdict
+from pathlib import Path
+
+import fsspec
+import numpy as np
+
+from .. import layout
+from ..curves import CurvesDocument, CurveSchemaError
+from .builder import MANIFEST
+from .shard_job import sha256_file
+from .shards import TMP_MARK
+
+
+def _check_model(model_id: str, files: dict[str, bytes], where: str, errors: list[str]) -> int:
+    """Check one model's members; returns its number of views."""
+    def err(msg):
+        errors.append(f"{where}: {model_id}: {msg}")
+
+    for name in layout.MODEL_FILES:
+        if name not in files:
+            err(f"missing {name}")
+    if layout.CURVES_FILE not in files or layout.SCENE_FILE not in files:
+        return 0
+    try:
+        doc = CurvesDocument.from_dict(json.loads(files[layout.CURVES_FILE]))
+    except (CurveSchemaError, ValueError) as e:
+        err(f"curves.json: {e}")
+        return 0
+    ids = {c.id for c in doc.curves}
+    try:
+        scene = json.loads(files[layout.SCENE_FILE])
+        n_views = len(scene["cameras"])
+    except (ValueError, KeyError, TypeError) as e:
+        err(f"scene.json: unreadable or without cameras ({e})")
+        return 0
+    if layout.MESH_FILE in files:
+        import trimesh
+
+        try:
+            import io
+
+            mesh = trimesh.load(io.BytesIO(files[layout.MESH_FILE]), file_type="ply", force="mesh")
+            if len(mesh.faces) == 0:
+                err("mesh.ply has no faces")
+        except Exception as e:
+            err(f"mesh.ply: unreadable ({e})")
+    for i in range(n_views):
+        names = {s: layout.view_name(i, s) for s in layout.VIEW_SUFFIXES}
+        missing = [n for n in names.values() if n not in files]
+        if missing:
+            err(f"missing {', '.join(missing)}")
+            continue
+        try:
+            view = json.loads(files[names["view.json"]])
+            w, h = int(view["width"]), int(view["height"])
+            shapes = {"rgb": layout.decode_png(files[names["rgb.png"]], 3).shape,
+                      "depth": layout.decode_depth_exr(files[names["depth.exr"]]).shape,
+                      "fg": layout.decode_png(files[names["fg.png"]], 1).shape}
+            yx, cid = layout.decode_curve_pixels(files[names["curves.npz"]])
+        except (layout.LayoutError, ValueError, KeyError) as e:
+            err(f"view {i}: {e}")
+            continue
+        for what, shape in shapes.items():
+            if shape[:2] != (h, w):
+                err(f"view {i}: {what} is {shape[1]}x{shape[0]}, view.json says {w}x{h}")
+        if len(yx) and (yx[:, 0].max() >= h or yx[:, 1].max() >= w):
+            err(f"view {i}: curve pixels outside the {w}x{h} image")
+        unknown = sorted(set(np.unique(cid).tolist()) - ids)
+        if unknown:
+            err(f"view {i}: mask curve ids not in curves.json: {unknown}")
+        counts = dict(zip(*np.unique(cid, return_counts=True)))
+        visible = {int(k): int(v) for k, v in view.get("visible", {}).items()}
+        if visible != {int(k): int(v) for k, v in counts.items()}:
+            err(f"view {i}: 'visible' in view.json disagrees with the mask pixel counts")
+    return n_views
+
+
+def verify_split(url: str, qa: bool = True) -> dict:
+    fs, root = fsspec.core.url_to_fs(url)
+    root = root.rstrip("/")
+    errors: list[str] = []
+    report = {"dir": url, "ok": False, "shards": 0, "models": 0, "views": 0, "errors": errors, "qa": None}
+    if not fs.exists(f"{root}/{MANIFEST}"):
+        errors.append(f"{url}: no manifest.json")
+        return report
+    with fs.open(f"{root}/{MANIFEST}", "rb") as f:
+        manifest = json.loads(f.read())
+    if not manifest.get("complete"):
+        errors.append(f"{url}: build incomplete ({len(manifest['shards'])} of "
+                      f"{manifest['shards_planned']} shards)")
+    for p in fs.ls(root, detail=False):
+        if TMP_MARK in p.rsplit("/", 1)[-1]:
+            errors.append(f"{p}: temporary file left behind")
+    qa_cfg = None
+    if qa:
+        from ..recipe import parse_recipe
+
+        qa_cfg = parse_recipe(manifest["recipe_parsed"]).masks
+    qa_models = []
+    for entry in manifest["shards"]:
+        path = f"{root}/{entry['name']}"
+        report["shards"] += 1
+        if not fs.exists(path):
+            errors.append(f"{path}: missing")
+            continue
+        if fs.size(path) != entry["bytes"]:
+            errors.append(f"{path}: {fs.size(path)} bytes, manifest says {entry['bytes']}")
+            continue
+        if sha256_file(fs, path) != entry["sha256"]:
+            errors.append(f"{path}: sha256 differs from the manifest")
+            continue
+        models: dict[str, dict[str, bytes]] = defaultdict(dict)
+        try:
+            with fs.open(path, "rb") as f, tarfile.open(fileobj=f, mode="r:") as tar:
+                for m in tar.getmembers():
+                    model_id, _, name = m.name.partition(".")
+                    models[model_id][name] = tar.extractfile(m).read()
+        except tarfile.TarError as e:
+            errors.append(f"{path}: unreadable tar ({e})")
+            continue
+        if sorted(models) != sorted(entry["model_ids"]):
+            errors.append(f"{path}: holds models {sorted(models)}, manifest says {sorted(entry['model_ids'])}")
+        for model_id, files in sorted(models.items()):
+            report["models"] += 1
+            n_errors = len(errors)
+            report["views"] += _check_model(model_id, files, path, errors)
+            if qa and len(errors) == n_errors:
+                qa_models.append(_qa_model(model_id, files, qa_cfg))
+    if qa:
+        from ..raster.qa import summarize
+
+        report["qa"] = summarize(qa_models)
+        for problem in report["qa"].get("problems", []):
+            errors.append(f"label QA: {problem}")
+    report["ok"] = not errors
+    return report
+
+
+def _qa_model(model_id: str, files: dict[str, bytes], cfg) -> dict:
+    from ..raster.qa import qa_model
+
+    with tempfile.TemporaryDirectory(prefix="wf100k-verify-") as d:
+        for name, data in files.items():
+            Path(d, name).write_bytes(data)
+        out = qa_model(Path(d), cfg)
+    out["model_id"] = model_id
+    return out
+
+
+def format_report(report: dict) -> str:
+    head = (f"{report['dir']}: {'OK' if report['ok'] else 'FAILED'} — {report['shards']} shard(s), "
+            f"{report['models']} model(s), {report['views']} view(s)")
+    lines = [head]
+    for e in report["errors"][:50]:
+        lines.append(f"  ✗ {e}")
+    if len(report["errors"]) > 50:
+        lines.append(f"  ... and {len(report['errors']) - 50} more")
+    if report.get("qa"):
+        from ..raster.qa import format_summary
+
+        lines.append(format_summary(report["qa"]))
+    return "\n".join(lines)
