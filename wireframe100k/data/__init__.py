@@ -1,0 +1,24 @@
+"""The Wireframe-100K loader.
+
+- ``read_model``, ``iter_models``, ``list_model_ids`` (module ``reader``): numpy only, no torch;
+  over a model folder, a folder of model folders, a shard tar or a split folder.
+- ``Wireframe100K`` and ``collate`` (module ``dataset``): the torch IterableDataset on webdataset.
+  They are imported on first use, so ``import wireframe100k.data`` never imports torch.
+"""
+
+from __future__ import annotations
+
+from .reader import ModelData, ViewData, decode_model, iter_models, list_model_ids, read_model, shard_urls
+
+_LAZY = {"Wireframe100K": "dataset", "collate": "dataset", "sample_points": "sampling"}
+
+__all__ = ["ModelData", "ViewData", "decode_model", "iter_models", "list_model_ids", "read_model",
+           "shard_urls", *_LAZY]
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -1,0 +1,366 @@
+"""Torch-free reader of Wireframe-100K models (DATASET.md sections 3 and 4), numpy only.
+
+A *source* is any of:
+
+- an unpacked model folder (holds ``curves.json``);
+- a folder of unpacked model folders;
+- a shard tar, as a local path or an fsspec URL (members ``<model_id>.<file>``);
+- a split folder with ``manifest.json`` (local or fsspec URL), whose ``shards`` list names the tars.
+
+Files are read as bytes and decoded with the ``wireframe100k.layout`` decoders, the same for folder
+files and shard members. A file that cannot be read raises ``DataError`` naming the shard (or
+folder) and the member.
+
+Arrays of one view (``ViewData``): ``rgb`` (H, W, 3) uint8, ``depth`` (H, W) float32 metres (0 = no
+hit), ``fg`` (H, W) bool, ``yx`` (N, 2) uint16 curve pixels with ``ids`` (N,) uint16 curve ids,
+``visible`` {curve id: visible pixel count}, ``camera`` the view's ``cameras.Camera``.
+"""
+
+from __future__ import annotations
+
+import json
+import posixpath
+import tarfile
+from dataclasses import dataclass, field
+from typing import Iterable, Iterator, Mapping, Sequence
+
+import fsspec
+import numpy as np
+
+from .. import layout
+from ..cameras import Camera
+from ..curves import CurvesDocument, CurveSchemaError
+from ..errors import DataError
+
+MANIFEST_FILE = "manifest.json"
+MANIFEST_SCHEMA = "wireframe100k.manifest/1"
+
+
+@dataclass
+class ViewData:
+    """One decoded view (see the module docstring for shapes and units)."""
+
+    index: int
+    rgb: np.ndarray
+    depth: np.ndarray
+    fg: np.ndarray
+    camera: Camera
+    yx: np.ndarray
+    ids: np.ndarray
+    visible: dict[int, int]
+
+
+@dataclass
+class ModelData:
+    """One decoded model. ``extra`` holds the raw bytes of members that are not decoded
+    (``mesh.ply`` and anything else a build adds), keyed by file name."""
+
+    model_id: str
+    curves: CurvesDocument
+    scene: dict
+    views: list[ViewData]
+    extra: dict[str, bytes] = field(default_factory=dict)
+
+
+# --- decoding one model from its files ----------------------------------------------------------
+
+def split_member(name: str) -> tuple[str, str]:
+    """``"00000050.v003.rgb.png" -> ("00000050", "v003.rgb.png")``: webdataset's key rule (the key
+    is the base name up to its first dot)."""
+    base = posixpath.basename(name)
+    key, dot, file = base.partition(".")
+    if not dot or not key or not file:
+        raise ValueError(f"member {name!r} is not '<model_id>.<file>'")
+    return key, file
+
+
+def member_views(files: Iterable[str]) -> list[int]:
+    """Indices of the views whose ``vNNN.view.json`` is among ``files``, sorted."""
+    out = []
+    for f in files:
+        stem, _, suffix = f.partition(".")
+        if suffix == "view.json" and stem[:1] == "v" and stem[1:].isdigit():
+            out.append(int(stem[1:]))
+    return sorted(out)
+
+
+class _Decoder:
+    """Decodes the members of one model, naming ``where`` (shard or folder) and the member on error."""
+
+    def __init__(self, model_id: str, files: Mapping[str, bytes], where: str, prefixed: bool):
+        self.model_id, self.files, self.where, self.prefixed = model_id, files, where, prefixed
+
+    def member(self, file: str) -> str:
+        return f"{self.model_id}.{file}" if self.prefixed else file
+
+    def fail(self, file: str, message: str) -> DataError:
+        return DataError(f"member {self.member(file)}: {message}", path=self.where)
+
+    def get(self, file: str) -> bytes:
+        data = self.files.get(file)
+        if data is None:
+            raise self.fail(file, "missing")
+        return data
+
+    def decode(self, file: str, fn):
+        data = self.get(file)
+        try:
+            return fn(data)
+        except (layout.LayoutError, CurveSchemaError, ValueError, KeyError, TypeError) as e:
+            raise self.fail(file, str(e)) from None
+
+
+def _visible(d: dict) -> dict[int, int]:
+    return {int(k): int(v) for k, v in d.get("visible", {}).items()}
+
+
+def decode_view(dec: _Decoder, i: int) -> ViewData:
+    meta = dec.decode(layout.view_name(i, "view.json"), json.loads)
+    camera = dec.decode(layout.view_name(i, "view.json"), lambda _: Camera.from_dict(meta))
+    rgb = dec.decode(layout.view_name(i, "rgb.png"), lambda d: layout.decode_png(d, 3))
+    depth = dec.decode(layout.view_name(i, "depth.exr"), layout.decode_depth_exr)
+    fg = dec.decode(layout.view_name(i, "fg.png"), lambda d: layout.decode_png(d, 1) > 127)
+    yx, ids = dec.decode(layout.view_name(i, "curves.npz"), layout.decode_curve_pixels)
+    shape = (camera.height, camera.width)
+    for name, arr in (("rgb.png", rgb), ("depth.exr", depth), ("fg.png", fg)):
+        if arr.shape[:2] != shape:
+            raise dec.fail(layout.view_name(i, name),
+                           f"image is {arr.shape[1]}x{arr.shape[0]} but view.json says "
+                           f"{camera.width}x{camera.height}")
+    if len(yx) and (int(yx[:, 0].max()) >= camera.height or int(yx[:, 1].max()) >= camera.width):
+        raise dec.fail(layout.view_name(i, "curves.npz"), "curve pixel outside the image")
+    return ViewData(index=i, rgb=rgb, depth=depth, fg=fg, camera=camera, yx=yx, ids=ids,
+                    visible=_visible(meta))
+
+
+_DECODED = {layout.CURVES_FILE, layout.SCENE_FILE}
+
+
+def decode_model(model_id: str, files: Mapping[str, bytes], *, views: Sequence[int] | None = None,
+                 where: str = "", prefixed: bool = True) -> ModelData:
+    """Decode one model from ``files`` ({file name without the model-id prefix: bytes}).
+
+    ``views``: the view indices to decode (default: all with a ``view.json``), in that order.
+    ``where`` (shard or folder) and ``prefixed`` (members named ``<model_id>.<file>``) shape the
+    ``DataError`` raised for a missing or corrupt member.
+    """
+    dec = _Decoder(model_id, files, where, prefixed)
+    curves = dec.decode(layout.CURVES_FILE, lambda d: CurvesDocument.from_dict(json.loads(d)))
+    scene = dec.decode(layout.SCENE_FILE, json.loads)
+    present = member_views(files)
+    if views is None:
+        views = present
+    else:
+        missing = sorted(set(views) - set(present))
+        if missing:
+            raise dec.fail(layout.view_name(missing[0], "view.json"),
+                           f"missing (model has views {present})")
+    decoded = [decode_view(dec, int(i)) for i in views]
+    extra = {f: b for f, b in files.items()
+             if f not in _DECODED and not (f[:1] == "v" and f.partition(".")[0][1:].isdigit())}
+    return ModelData(model_id=model_id, curves=curves, scene=scene, views=decoded, extra=extra)
+
+
+# --- sources ------------------------------------------------------------------------------------
+
+def _fs(source) -> tuple[fsspec.AbstractFileSystem, str]:
+    return fsspec.core.url_to_fs(str(source))
+
+
+def _join(source: str, name: str) -> str:
+    return f"{str(source).rstrip('/')}/{name}"
+
+
+def _kind(source) -> str:
+    fs, root = _fs(source)
+    if fs.isfile(root):
+        return "shard"
+    if not fs.isdir(root):
+        raise DataError("no such file or folder", path=source)
+    if fs.isfile(_join(root, MANIFEST_FILE)):
+        return "split"
+    if fs.isfile(_join(root, layout.CURVES_FILE)):
+        return "model"
+    return "folders"
+
+
+def read_manifest(split) -> dict:
+    """The ``manifest.json`` of a split folder, checked for its schema and shard list."""
+    path = _join(split, MANIFEST_FILE)
+    try:
+        with fsspec.open(path, "rb") as f:
+            manifest = json.loads(f.read())
+    except FileNotFoundError:
+        raise DataError("missing", path=path) from None
+    except json.JSONDecodeError as e:
+        raise DataError(f"not valid JSON ({e})", path=path) from None
+    if not isinstance(manifest, dict) or manifest.get("schema") != MANIFEST_SCHEMA:
+        got = manifest.get("schema") if isinstance(manifest, dict) else type(manifest).__name__
+        raise DataError(f"field 'schema' must be {MANIFEST_SCHEMA!r}, got {got!r}", path=path)
+    shards = manifest.get("shards")
+    if not isinstance(shards, list) or not all(
+            isinstance(s, dict) and isinstance(s.get("name"), str)
+            and isinstance(s.get("model_ids"), list) for s in shards):
+        raise DataError("field 'shards' must be a list of {name, sha256, bytes, model_ids}", path=path)
+    return manifest
+
+
+def shard_urls(source) -> list[str]:
+    """The shard URLs of a split folder (manifest order), or ``[source]`` for one shard."""
+    if _kind(source) == "shard":
+        return [str(source)]
+    if _kind(source) != "split":
+        raise DataError("not a shard or a split folder with manifest.json", path=source)
+    return [_join(source, s["name"]) for s in read_manifest(source)["shards"]]
+
+
+def iter_shard_members(url: str) -> Iterator[tuple[str, dict[str, bytes]]]:
+    """Stream a shard tar: ``(model_id, {file: bytes})`` per model, in tar order.
+
+    Members of one model must be consecutive (as ``build.shards.write_shard`` writes them). A
+    truncated or unreadable tar raises ``DataError`` naming the shard and the last member read.
+    """
+    last = "(start of file)"
+    key, files = None, {}
+    try:
+        fs, path = _fs(url)
+        size = fs.size(path)
+        with fs.open(path, "rb") as f, tarfile.open(fileobj=f, mode="r|") as tar:
+            for info in tar:
+                if not info.isfile():
+                    continue
+                last = info.name
+                try:
+                    k, file = split_member(info.name)
+                except ValueError as e:
+                    raise DataError(str(e), path=url) from None
+                data = tar.extractfile(info).read()
+                if len(data) != info.size:
+                    raise DataError(f"member {info.name}: truncated ({len(data)} of {info.size} bytes)",
+                                    path=url)
+                if k != key:
+                    if key is not None:
+                        yield key, files
+                    key, files = k, {}
+                files[file] = data
+            # tarfile stops quietly at end of file on a header boundary; a complete tar has its
+            # two zero blocks there, so a file that ends sooner is a truncated one.
+            if size < tar.offset + 2 * tarfile.BLOCKSIZE:
+                raise DataError(f"truncated tar: ends after member {last} without the "
+                                f"end-of-archive blocks ({size} bytes)", path=url)
+    except FileNotFoundError:
+        raise DataError("missing", path=url) from None
+    except (tarfile.TarError, EOFError, OSError) as e:
+        raise DataError(f"truncated or corrupt tar after member {last} ({e})", path=url) from None
+    if key is not None:
+        yield key, files
+
+
+def _read_dir_files(path: str) -> dict[str, bytes]:
+    fs, root = _fs(path)
+    names = sorted(posixpath.basename(p) for p in fs.ls(root, detail=False) if fs.isfile(p))
+    return {n: fs.cat_file(_join(root, n)) for n in names if not n.startswith(".")}
+
+
+def _folder_model_id(path: str) -> str:
+    """The model id of an unpacked model folder: its ``curves.json``'s ``model_id``."""
+    fs, root = _fs(path)
+    try:
+        return str(json.loads(fs.cat_file(_join(root, layout.CURVES_FILE)))["model_id"])
+    except (json.JSONDecodeError, KeyError, TypeError) as e:
+        raise DataError(f"curves.json has no readable model_id ({e})", path=path) from None
+
+
+def _model_dirs(source) -> list[tuple[str, str]]:
+    """``(model_id, folder)`` of the model folders directly inside ``source``, sorted by id."""
+    fs, root = _fs(source)
+    out = []
+    for p in sorted(fs.ls(root, detail=False)):
+        name = posixpath.basename(p.rstrip("/"))
+        if name.startswith(".") or not fs.isdir(p):
+            continue
+        sub = _join(source, name)
+        if fs.isfile(_join(p, layout.CURVES_FILE)):
+            out.append((_folder_model_id(sub), sub))
+    if not out:
+        raise DataError("no curves.json, manifest.json or model folders here", path=source)
+    return sorted(out)
+
+
+def _decode_dir(model_id: str, path: str, views=None) -> ModelData:
+    return decode_model(model_id, _read_dir_files(path), views=views, where=path, prefixed=False)
+
+
+def list_model_ids(source) -> list[str]:
+    """Model ids of a source, in its order (manifest / tar order; sorted for folders)."""
+    kind = _kind(source)
+    if kind == "model":
+        return [_folder_model_id(str(source))]
+    if kind == "folders":
+        return [m for m, _ in _model_dirs(source)]
+    if kind == "split":
+        return [str(m) for s in read_manifest(source)["shards"] for m in s["model_ids"]]
+    return [key for key, _ in iter_shard_members(str(source))]
+
+
+def iter_models(source, views: Sequence[int] | None = None) -> Iterator[ModelData]:
+    """Every model of a source, decoded, in ``list_model_ids`` order (shards are streamed)."""
+    kind = _kind(source)
+    if kind == "model":
+        yield _decode_dir(_folder_model_id(str(source)), str(source), views)
+    elif kind == "folders":
+        for model_id, path in _model_dirs(source):
+            yield _decode_dir(model_id, path, views)
+    else:
+        for url in shard_urls(source):
+            for key, files in iter_shard_members(url):
+                yield decode_model(key, files, views=views, where=url)
+
+
+def read_model(source, model_id: str | None = None, views: Sequence[int] | None = None) -> ModelData:
+    """One model of a source. ``model_id`` may be left out when the source holds exactly one.
+
+    ``views``: the view indices to decode (default all). Raises ``DataError`` when the model is not
+    in the source or a file is missing or corrupt.
+    """
+    kind = _kind(source)
+    if kind == "model":
+        found = _folder_model_id(str(source))
+        if model_id is not None and model_id != found:
+            raise DataError(f"model folder holds {found!r}, not {model_id!r}", path=source)
+        return _decode_dir(found, str(source), views)
+    if kind == "folders":
+        dirs = dict(_model_dirs(source))
+        return _decode_dir(*_pick(source, model_id, list(dirs), lambda m: (m, dirs[m])), views)
+    if kind == "split":
+        shards = read_manifest(source)["shards"]
+        owner = {str(m): _join(source, s["name"]) for s in shards for m in s["model_ids"]}
+        model_id, url = _pick(source, model_id, list(owner), lambda m: (m, owner[m]))
+        return _read_from_shard(url, model_id, views)
+    return _read_from_shard(str(source), model_id, views)
+
+
+def _read_from_shard(url: str, model_id: str | None, views) -> ModelData:
+    seen, only = [], None
+    for key, files in iter_shard_members(url):
+        if model_id is None:  # the shard must hold exactly one model
+            if only is not None:
+                raise DataError("shard holds several models; pass model_id", path=url)
+            only = (key, files)
+        elif key == model_id:
+            return decode_model(key, files, views=views, where=url)
+        seen.append(key)
+    if only is not None:
+        return decode_model(*only, views=views, where=url)
+    raise DataError(f"model {model_id!r} not in shard (has {', '.join(seen[:5]) or 'none'}"
+                    f"{', ...' if len(seen) > 5 else ''})", path=url)
+
+
+def _pick(source, model_id, ids: list[str], resolve):
+    if model_id is None:
+        if len(ids) != 1:
+            raise DataError(f"source holds {len(ids)} models; pass model_id", path=source)
+        model_id = ids[0]
+    if model_id not in ids:
+        raise DataError(f"model {model_id!r} not found (source holds {len(ids)} models)", path=source)
+    return resolve(model_id)
