@@ -1,0 +1,145 @@
+"""The split builder on a real smoke build: shards, manifest, verify, status, resume, rebuild."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import tarfile
+import time
+
+import pytest
+
+from .conftest import DETERMINISTIC, SMOKE, cli, member_hashes
+
+pytestmark = pytest.mark.slow
+
+
+def test_smoke_build_has_every_model_and_verifies(smoke_split, smoke_manifest):
+    m = smoke_manifest
+    assert m["schema"] == "wireframe100k.manifest/1" and m["complete"]
+    assert m["shards_planned"] == 2 and len(m["shards"]) == 2
+    assert m["totals"]["models"] == 4 and m["totals"]["failed"] == 0 and m["totals"]["views"] == 16
+    assert m["recipe"] == SMOKE.read_text()
+    assert m["versions"]["bpy"] == "5.0.1"
+    for stage in ("source", "curves", "scene", "render", "masks", "qa", "pack"):
+        assert m["totals"]["stage_seconds"][stage] > 0, stage
+    with tarfile.open(smoke_split / "shard-000000.tar") as tar:
+        names = tar.getnames()
+    assert "proc-000100.curves.json" in names and "proc-000101.v003.curves.npz" in names
+    assert len(names) == 2 * (3 + 4 * 5)
+    assert (smoke_split / "failures.jsonl").read_text() == ""
+    v = cli("verify", smoke_split)
+    assert "OK" in v.stdout.splitlines()[0]
+    st = json.loads(cli("status", smoke_split, "--json").stdout)
+    assert st["shards_done"] == 2 and st["complete"] and st["models"] == 4 and st["failed"] == 0
+    assert "time per stage" in cli("status", smoke_split).stdout
+
+
+def test_second_build_skips_everything(smoke_split):
+    before = {p.name: p.stat().st_mtime_ns for p in smoke_split.glob("shard-*.tar")}
+    p = cli("build", SMOKE, "--out", smoke_split, "--no-progress")
+    assert "built 0 shard(s), skipped 2 done" in p.stdout
+    assert {p.name: p.stat().st_mtime_ns for p in smoke_split.glob("shard-*.tar")} == before
+
+
+def test_rebuild_shards_and_models_is_byte_identical(smoke_split, tmp_path):
+    split = tmp_path / "copy"
+    shutil.copytree(smoke_split, split)
+    first = member_hashes(split, DETERMINISTIC)
+    (split / "shard-000001.tar").unlink()
+    cli("build", SMOKE, "--out", split, "--shards", "1", "--no-progress")
+    assert member_hashes(split, DETERMINISTIC) == first
+    cli("build", SMOKE, "--out", split, "--models", "proc-000100", "--no-progress")
+    assert member_hashes(split, DETERMINISTIC) == first
+    assert json.loads((split / "manifest.json").read_text())["totals"]["models"] == 4
+    assert "OK" in cli("verify", split, "--no-qa").stdout
+
+
+def test_changed_recipe_is_refused_without_overwrite(smoke_split, tmp_path):
+    split = tmp_path / "copy"
+    shutil.copytree(smoke_split, split)
+    changed = tmp_path / "smoke.yaml"
+    changed.write_text(SMOKE.read_text().replace("seed: 1\n", "seed: 2\n"))
+    p = cli("build", changed, "--out", split, "--no-progress", check=False)
+    assert p.returncode == 2 and "built from another recipe" in p.stderr and "--overwrite" in p.stderr
+    assert "Traceback" not in p.stderr
+
+
+def test_sigkill_part_way_then_resume(tmp_path):
+    split = tmp_path / "split"
+    proc = subprocess.Popen([sys.executable, "-m", "wireframe100k", "build", str(SMOKE), "--out",
+                             str(split), "--threads", "2", "--no-progress"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    # Kill the whole build (driver, pool, Blender) once shard 0 is done, while shard 1 renders.
+    deadline = time.time() + 300
+    while not (split / "_shards" / "shard-000000.json").exists():
+        assert proc.poll() is None and time.time() < deadline, "build ended before it could be killed"
+        time.sleep(0.1)
+    time.sleep(1.0)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert not (split / "_shards" / "shard-000001.json").exists()
+    p = cli("build", SMOKE, "--out", split, "--threads", "2", "--no-progress")
+    assert "built 1 shard(s), skipped 1 done" in p.stdout
+    m = json.loads((split / "manifest.json").read_text())
+    ids = [i for s in m["shards"] for i in s["model_ids"]]
+    assert sorted(ids) == ["proc-000100", "proc-000101", "proc-000102", "proc-000103"]
+    assert not [p for p in split.rglob("*") if ".tmp-" in p.name]
+    assert "OK" in cli("verify", split).stdout.splitlines()[0]
+
+
+def test_bad_inputs_fail_their_model_not_the_build(tmp_path):
+    src = tmp_path / "cad"
+    src.mkdir()
+    cli("curves", "procedural:3", "--out", tmp_path / "c.json")  # proves the CLI; STEP below
+    from wireframe100k.cad import write_procedural_step
+
+    write_procedural_step(3, src / "good.step")
+    (src / "empty.step").write_bytes(b"")
+    (src / "text.step").write_text("this is not a STEP file\n")
+    (src / "nosolid.step").write_text((src / "good.step").read_text().split("DATA;")[0] + "DATA;\nENDSEC;\nEND-ISO-10303-21;\n")
+    recipe = tmp_path / "r.yaml"
+    recipe.write_text(SMOKE.read_text().replace(
+        "source:\n  kind: procedural\n  count: 4\n  first_seed: 100\n",
+        f"source:\n  kind: step_dir\n  path: {src}\n"))
+    out = tmp_path / "split"
+    p = cli("build", recipe, "--out", out, "--no-progress")
+    assert "1 model(s) ok, 3 failed" in p.stdout
+    failures = [json.loads(line) for line in (out / "failures.jsonl").read_text().splitlines()]
+    by_id = {f["model_id"]: f for f in failures}
+    assert sorted(by_id) == ["empty", "nosolid", "text"]
+    for model_id, f in by_id.items():
+        assert f["stage"] == "source" and f"{model_id}.step" in f["message"], f
+    assert "empty" in by_id["empty"]["message"]
+    m = json.loads((out / "manifest.json").read_text())
+    assert [s["model_ids"] for s in m["shards"]] == [["good"], []] or m["totals"]["models"] == 1
+    assert "OK" in cli("verify", out, "--no-qa").stdout.splitlines()[0]
+
+
+def test_fsspec_url_output(tmp_path):
+    out = f"file://{tmp_path}/viaurl"
+    recipe = tmp_path / "one.yaml"
+    recipe.write_text(SMOKE.read_text().replace("count: 4\n  first_seed: 100", "count: 1\n  first_seed: 100"))
+    cli("build", recipe, "--out", out, "--no-progress")
+    assert (tmp_path / "viaurl" / "shard-000000.tar").exists()
+    assert "OK" in cli("verify", out, "--no-qa").stdout.splitlines()[0]
+
+
+def test_ray_executor_two_workers_same_bytes(smoke_split, tmp_path):
+    out = tmp_path / "ray"
+    cli("build", SMOKE, "--out", out, "--executor", "ray", "--workers", "2", "--threads", "1",
+        "--no-progress")
+    assert member_hashes(out, DETERMINISTIC) == member_hashes(smoke_split, DETERMINISTIC)
+    assert "OK" in cli("verify", out, "--no-qa").stdout.splitlines()[0]
+
+
+def test_slurm_executor_through_submitit_local(smoke_split, tmp_path):
+    out = tmp_path / "slurm"
+    cli("build", SMOKE, "--out", out, "--executor", "slurm", "--slurm-cluster", "local",
+        "--threads", "1", "--no-progress")
+    assert member_hashes(out, DETERMINISTIC) == member_hashes(smoke_split, DETERMINISTIC)
+    assert (out / "_slurm").is_dir()
