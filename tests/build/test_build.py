@@ -95,7 +95,6 @@ def test_sigkill_part_way_then_resume(tmp_path):
 def test_bad_inputs_fail_their_model_not_the_build(tmp_path):
     src = tmp_path / "cad"
     src.mkdir()
-    cli("curves", "procedural:3", "--out", tmp_path / "c.json")  # proves the CLI; STEP below
     from wireframe100k.cad import write_procedural_step
 
     write_procedural_step(3, src / "good.step")
@@ -116,7 +115,8 @@ def test_bad_inputs_fail_their_model_not_the_build(tmp_path):
         assert f["stage"] == "source" and f"{model_id}.step" in f["message"], f
     assert "empty" in by_id["empty"]["message"]
     m = json.loads((out / "manifest.json").read_text())
-    assert [s["model_ids"] for s in m["shards"]] == [["good"], []] or m["totals"]["models"] == 1
+    # sorted ids: empty, good | nosolid, text -> shard 0 holds "good", shard 1 nothing
+    assert [s["model_ids"] for s in m["shards"]] == [["good"], []]
     assert "OK" in cli("verify", out, "--no-qa").stdout.splitlines()[0]
 
 
