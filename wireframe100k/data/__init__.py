@@ -4,16 +4,20 @@
   over a model folder, a folder of model folders, a shard tar or a split folder.
 - ``Wireframe100K`` and ``collate`` (module ``dataset``): the torch IterableDataset on webdataset.
   They are imported on first use, so ``import wireframe100k.data`` never imports torch.
+- ``Augment`` (module ``transforms``) and ``sample_points`` (module ``sampling``, curve-biased
+  point sampling for losses; numpy or torch) import no torch either.
 """
 
 from __future__ import annotations
 
 from .reader import ModelData, ViewData, decode_model, iter_models, list_model_ids, read_model, shard_urls
+from .sampling import sample_points
+from .transforms import Augment
 
-_LAZY = {"Wireframe100K": "dataset", "collate": "dataset", "sample_points": "sampling"}
+_LAZY = {"Wireframe100K": "dataset", "collate": "dataset"}
 
-__all__ = ["ModelData", "ViewData", "decode_model", "iter_models", "list_model_ids", "read_model",
-           "shard_urls", *_LAZY]
+__all__ = ["Augment", "ModelData", "ViewData", "decode_model", "iter_models", "list_model_ids",
+           "read_model", "sample_points", "shard_urls", *_LAZY]
 
 
 def __getattr__(name: str):

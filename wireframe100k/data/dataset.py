@@ -1,0 +1,237 @@
+"""``Wireframe100K``: the torch IterableDataset over shards, on a webdataset pipeline; ``collate``.
+
+Pipeline per iteration (``__iter__``), rebuilt from (seed, epoch) every time so that a DataLoader
+worker (which gets a fresh copy of the dataset each epoch) needs no other state:
+
+1. shard list: ``wds.SimpleShardList`` shuffled by (seed, epoch), identical on every rank, or
+   ``wds.ResampledShards`` (``resample=True``: shards drawn with replacement, endless unless
+   ``epoch_length``);
+2. ``split_by_node`` (``rank`` / ``world_size`` given, else ``torch.distributed`` or the
+   ``RANK`` / ``WORLD_SIZE`` variables) then ``wds.split_by_worker``: every shard goes to exactly
+   one (rank, worker), so each model is seen exactly once per epoch across all of them;
+3. shard tars streamed (``reader.iter_shard_members``); the sample's views are chosen here and
+   the other views' bytes dropped before anything is decoded;
+4. ``wds.shuffle`` over a small buffer of models (seeded by seed, epoch, rank, worker);
+5. decoding of the chosen views only, resize / augmentation, tensors.
+
+Randomness of a sample (its views, augmentation) comes from ``recipe.model_rng(seed, model_id,
+"data/epoch<E>")``: the same model gets the same views in an epoch however shards are spread over
+ranks and workers. The order of samples depends on the number of workers.
+
+Errors: a truncated shard or a corrupt member raises ``DataError`` naming the shard and member; with
+``on_error="skip"`` it is a warning instead and iteration goes on (a truncated shard keeps the
+models read before the damage).
+"""
+
+from __future__ import annotations
+
+import itertools
+import random
+import warnings
+from typing import Iterator, Sequence
+
+import torch
+import webdataset as wds
+from torch.utils.data import IterableDataset, get_worker_info
+
+from ..errors import DataError
+from ..recipe import model_rng, model_seed
+from .reader import decode_model, iter_shard_members, member_views, shard_urls
+from .samples import choose_views, make_sample
+from .transforms import Augment
+
+ON_ERROR = ("raise", "skip")
+
+
+class Wireframe100K(IterableDataset):
+    """Samples of Wireframe-100K models (one model each; keys in the ``collate`` docstring).
+
+    ``source``: a split folder (with ``manifest.json``), one shard, or a list of shard paths /
+    fsspec URLs. ``views``: V, or an inclusive range (lo, hi) to draw V from per sample;
+    ``view_ids``: an explicit list of view indices instead (evaluation). ``size``: output (H, W);
+    ``augment``: an ``Augment`` (random scale / crop / blur per view) or None. ``masks``:
+    "dense" (``curve_masks`` (V, Q, H, W) bool) or "sparse" (only ``curve_pixels`` (N, 4) rows
+    v, q, y, x). ``curve_points``: P, points per curve. ``shuffle``: shard order and a buffer of
+    ``shuffle_buffer`` models. ``rank`` / ``world_size``: this process's share (default from
+    ``torch.distributed``). ``on_error``: "raise" or "skip".
+    """
+
+    def __init__(self, source, views=(2, 12), seed: int = 0, *, view_ids: Sequence[int] | None = None,
+                 size: tuple[int, int] | None = None, augment: Augment | None = None, masks: str = "dense",
+                 curve_points: int = 64, shuffle: bool = True, shuffle_buffer: int = 4,
+                 resample: bool = False, epoch_length: int | None = None,
+                 rank: int | None = None, world_size: int | None = None, on_error: str = "raise"):
+        super().__init__()
+        if isinstance(source, (list, tuple)):
+            self.urls = [str(u) for u in source]
+        else:
+            self.urls = shard_urls(source)
+        if not self.urls:
+            raise DataError("no shards", path=None if isinstance(source, (list, tuple)) else source)
+        if on_error not in ON_ERROR:
+            raise ValueError(f"on_error must be one of {ON_ERROR}, got {on_error!r}")
+        if masks not in ("dense", "sparse"):
+            raise ValueError(f"masks must be 'dense' or 'sparse', got {masks!r}")
+        lo, hi = (views, views) if isinstance(views, int) else views
+        if view_ids is None and not 1 <= lo <= hi:
+            raise ValueError(f"views must be V >= 1 or a range 1 <= lo <= hi, got {views!r}")
+        if (rank is None) != (world_size is None) or (rank is not None and not 0 <= rank < world_size):
+            raise ValueError(f"rank and world_size go together with 0 <= rank < world_size, "
+                             f"got {rank}, {world_size}")
+        self.views, self.view_ids, self.seed = views, None if view_ids is None else list(view_ids), seed
+        self.size, self.augment, self.masks, self.curve_points = size, augment, masks, curve_points
+        self.shuffle, self.shuffle_buffer = shuffle, shuffle_buffer
+        self.resample, self.epoch_length = resample, epoch_length
+        self.rank, self.world_size, self.on_error = rank, world_size, on_error
+        self.epoch = 0
+
+    def set_epoch(self, epoch: int) -> None:
+        """Reshuffle and redraw views and augmentations for ``epoch`` (call before iterating;
+        with ``persistent_workers=True`` the workers keep the epoch they started with)."""
+        self.epoch = int(epoch)
+
+    # --- pipeline stages ----------------------------------------------------------------------
+    def _node(self) -> tuple[int, int]:
+        if self.rank is not None:
+            return self.rank, self.world_size
+        rank, world, _, _ = wds.utils.pytorch_worker_info()
+        return rank, world
+
+    def _split_by_node(self, src):
+        if self.rank is None:
+            yield from wds.split_by_node(src)
+        else:
+            yield from itertools.islice(src, self.rank, None, self.world_size)
+
+    def _worker_seed(self) -> int:
+        info = get_worker_info()
+        rank, _ = self._node()
+        return model_seed(self.seed, f"data/epoch{self.epoch}/rank{rank}/worker{info.id if info else 0}")
+
+    def _fail(self, err: DataError) -> None:
+        if self.on_error == "raise":
+            raise err
+        warnings.warn(f"skipping: {err}", stacklevel=3)
+
+    def _models(self, src):
+        """Shard URLs -> (url, model_id, {file: bytes} of the chosen views, chosen views)."""
+        for item in src:
+            url = item["url"]
+            try:
+                for key, files in iter_shard_members(url):
+                    try:
+                        rng = model_rng(self.seed, key, f"data/epoch{self.epoch}")
+                        chosen = choose_views(member_views(files), self.views, self.view_ids, rng)
+                    except DataError as e:
+                        self._fail(DataError(f"model {key}: {e.message}", path=url))
+                        continue
+                    keep = {f"v{i:03d}" for i in chosen}
+                    files = {f: b for f, b in files.items()
+                             if not (f[:1] == "v" and f[1:4].isdigit()) or f[:4] in keep}
+                    yield url, key, files, chosen, rng
+            except DataError as e:
+                self._fail(e)
+
+    def _samples(self, src):
+        for url, key, files, chosen, rng in src:
+            try:
+                model = decode_model(key, files, views=chosen, where=url)
+                sample = make_sample(model, size=self.size, augment=self.augment, rng=rng,
+                                     n_curve_points=self.curve_points, masks=self.masks)
+            except DataError as e:
+                self._fail(e if e.path else DataError(e.message, path=url))
+                continue
+            yield to_torch(sample)
+
+    def pipeline(self) -> wds.DataPipeline:
+        """The webdataset pipeline of the current epoch (what ``__iter__`` runs)."""
+        if self.resample:
+            stages = [wds.ResampledShards(self.urls, seed=model_seed(self.seed, f"data/epoch{self.epoch}"),
+                                          deterministic=True,
+                                          worker_seed=self._worker_seed)]
+        else:
+            order = model_seed(self.seed, f"data/shards/epoch{self.epoch}") if self.shuffle else None
+            stages = [wds.SimpleShardList(self.urls, seed=order), self._split_by_node, wds.split_by_worker]
+        stages.append(self._models)
+        if self.shuffle and self.shuffle_buffer > 1:
+            stages.append(wds.shuffle(self.shuffle_buffer, initial=self.shuffle_buffer,
+                                      rng=random.Random(self._worker_seed())))
+        stages.append(self._samples)
+        pipe = wds.DataPipeline(*stages)
+        return pipe.with_epoch(self.epoch_length) if self.epoch_length else pipe
+
+    def __iter__(self) -> Iterator[dict]:
+        return iter(self.pipeline())
+
+
+def to_torch(s: dict) -> dict:
+    """Tensors of a numpy sample (``samples.make_sample``) in the layout of CONTRACTS.md."""
+    rgb = torch.from_numpy(s["rgb"])
+    out = {
+        "model_id": s["model_id"],
+        "view_ids": torch.from_numpy(s["view_ids"]),
+        "images": rgb.permute(0, 3, 1, 2).float().div_(255.0),
+        "depth": torch.from_numpy(s["depth"]).unsqueeze(1),
+        "fg": torch.from_numpy(s["fg"]).unsqueeze(1).float(),
+        "K": torch.from_numpy(s["K"]).float(),
+        "w2c": torch.from_numpy(s["w2c"]).float(),
+    }
+    for k in ("curve_ids", "curve_types", "curve_pixels", "curve_points", "curve_params", "curve_param_len"):
+        out[k] = torch.from_numpy(s[k])
+    if "curve_masks" in s:
+        out["curve_masks"] = torch.from_numpy(s["curve_masks"])
+    return out
+
+
+_PAD = {"view_ids": -1, "curve_ids": -1, "curve_types": -1}
+
+
+def collate(samples: list[dict]) -> dict:
+    """Batch samples of different V, Q (and parameter width D), padding to the largest.
+
+    Same keys with a leading batch dim B: ``images`` (B, V, 3, H, W), ``depth``, ``fg``
+    (B, V, 1, H, W), ``K`` (B, V, 3, 3) and ``w2c`` (B, V, 4, 4) (padded with identities),
+    ``view_ids`` (B, V) (-1 padded), ``curve_ids`` / ``curve_types`` (B, Q) (-1 padded),
+    ``curve_masks`` (B, V, Q, H, W), ``curve_points`` (B, Q, P, 3), ``curve_params`` (B, Q, D),
+    ``curve_param_len`` (B, Q); plus ``view_valid`` (B, V) and ``curve_valid`` (B, Q) bool,
+    ``model_id`` a list, and ``curve_pixels`` (N, 5) rows (b, v, q, y, x).
+    """
+    if not samples:
+        raise ValueError("collate: no samples")
+    sizes = {tuple(s["images"].shape[-2:]) for s in samples}
+    if len(sizes) > 1:
+        raise DataError(f"collate: images differ in size {sorted(sizes)}; pass size=(H, W) to the dataset")
+    B = len(samples)
+    vmax = max(len(s["view_ids"]) for s in samples)
+    qmax = max(len(s["curve_ids"]) for s in samples)
+    out = {"model_id": [s["model_id"] for s in samples],
+           "view_valid": torch.zeros(B, vmax, dtype=torch.bool),
+           "curve_valid": torch.zeros(B, qmax, dtype=torch.bool)}
+    for k, ref in samples[0].items():
+        if k in ("model_id", "curve_pixels"):
+            continue
+        per_view = k in ("view_ids", "images", "depth", "fg", "K", "w2c", "curve_masks")
+        shape = list(ref.shape)
+        if k == "curve_masks":
+            shape[:2] = [vmax, qmax]
+        elif per_view:
+            shape[0] = vmax
+        else:
+            shape[0] = qmax
+            if k == "curve_params":
+                shape[1] = max(s[k].shape[1] for s in samples)
+        buf = torch.full([B, *shape], _PAD.get(k, 0), dtype=ref.dtype)
+        if k in ("K", "w2c"):
+            buf[:] = torch.eye(shape[-1], dtype=ref.dtype)
+        for b, s in enumerate(samples):
+            t = s[k]
+            buf[(b, *map(slice, t.shape))] = t
+        out[k] = buf
+    for b, s in enumerate(samples):
+        out["view_valid"][b, :len(s["view_ids"])] = True
+        out["curve_valid"][b, :len(s["curve_ids"])] = True
+    out["curve_pixels"] = torch.cat([
+        torch.cat([torch.full((len(s["curve_pixels"]), 1), b, dtype=torch.int64), s["curve_pixels"]], 1)
+        for b, s in enumerate(samples)])
+    return out
+

@@ -1,0 +1,138 @@
+"""One training / evaluation sample from a decoded model, in numpy (the torch dataset wraps it).
+
+Arrays of a sample with V views of Ho x Wo pixels and Q curve instances (see ``make_sample``):
+
+- ``view_ids`` (V,) int64; ``rgb`` (V, Ho, Wo, 3) uint8; ``depth`` (V, Ho, Wo) float32 metres;
+  ``fg`` (V, Ho, Wo) bool; ``K`` (V, 3, 3) and ``w2c`` (V, 4, 4) float64 (K updated for the resize
+  and crop);
+- ``curve_ids`` (Q,) int64: the sorted ids of the curves with at least one pixel in a chosen view
+  (after cropping); ``curve_types`` (Q,) int64 (``curves.CURVE_CLASS_IDS``);
+- ``curve_pixels`` (N, 4) int64 rows (v, q, y, x): the instance masks in sparse form, sorted;
+  ``curve_masks`` (V, Q, Ho, Wo) bool is the dense form of the same (``masks="dense"``);
+- ``curve_points`` (Q, P, 3) float32: P points uniform by arc length, world frame, metres;
+- ``curve_params`` (Q, D) float32 with ``curve_param_len`` (Q,) int64: each curve's exact
+  parameters, zero padded to D = max(13, longest) (``curve_params_vector`` gives the layout;
+  ``curve_from_params`` inverts it).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..curves import CURVE_CLASS_IDS, BezierChain, Curve, Ellipse, Line
+from ..errors import DataError
+from .reader import ModelData
+from .transforms import Augment, ViewWarp
+
+MIN_PARAM_DIM = 13  # an ellipse; lines use 6, a Bezier chain of S segments 12 S
+_ARC_SAMPLES = 256  # per piece (a full curve or one Bezier segment) for arc-length tabulation
+
+
+def choose_views(available: list[int], views, view_ids, rng: np.random.Generator) -> list[int]:
+    """The view indices of one sample, sorted.
+
+    ``view_ids``: an explicit list (evaluation); every one must exist. Otherwise ``views``: an int
+    V or an inclusive range (lo, hi) from which V is drawn uniformly; V views are then drawn
+    without replacement. A model with fewer views than V gives all it has.
+    """
+    if view_ids is not None:
+        missing = sorted(set(view_ids) - set(available))
+        if missing:
+            raise DataError(f"views {missing} not in the model (has {available})")
+        return [int(v) for v in view_ids]
+    lo, hi = (views, views) if isinstance(views, int) else views
+    v = int(rng.integers(lo, hi + 1))
+    return sorted(int(i) for i in rng.choice(available, size=min(v, len(available)), replace=False))
+
+
+def curve_params_vector(c: Curve) -> np.ndarray:
+    """The exact parameters of a curve as one flat float64 vector.
+
+    - line (6): p0, p1;
+    - ellipse (13): center, normal, major, a, b, t0, t1;
+    - bezier (12 S): the (S, 4, 3) control points, flattened row-major.
+    """
+    if isinstance(c, Line):
+        return np.concatenate([c.p0, c.p1])
+    if isinstance(c, Ellipse):
+        return np.concatenate([c.center, c.normal, c.major, [c.a, c.b, c.t0, c.t1]])
+    if isinstance(c, BezierChain):
+        return np.asarray(c.segments, dtype=np.float64).reshape(-1)
+    raise TypeError(f"unknown curve class {type(c).__name__}")
+
+
+def curve_from_params(curve_type: int, params, length: int | None = None, curve_id: int = 0) -> Curve:
+    """Rebuild a curve from ``curve_types[q]`` and ``curve_params[q, :curve_param_len[q]]``."""
+    p = np.asarray(params, dtype=np.float64)[:length]
+    if curve_type == CURVE_CLASS_IDS["line"]:
+        return Line(id=curve_id, p0=p[0:3], p1=p[3:6])
+    if curve_type == CURVE_CLASS_IDS["ellipse"]:
+        return Ellipse(id=curve_id, center=p[0:3], normal=p[3:6], major=p[6:9],
+                       a=float(p[9]), b=float(p[10]), t0=float(p[11]), t1=float(p[12]))
+    if curve_type == CURVE_CLASS_IDS["bezier"]:
+        return BezierChain(id=curve_id, segments=p.reshape(-1, 4, 3))
+    raise ValueError(f"unknown curve type id {curve_type}")
+
+
+def arc_length_points(c: Curve, n: int) -> np.ndarray:
+    """``n`` points uniform by arc length from one end to the other, (n, 3) float64."""
+    t0, t1 = c.domain()
+    pieces = max(1, int(np.ceil(t1 - t0))) if isinstance(c, BezierChain) else 1
+    t = np.linspace(t0, t1, _ARC_SAMPLES * pieces + 1)
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(c.points(t), axis=0), axis=1))])
+    return c.points(np.interp(np.linspace(0.0, s[-1], n), s, t))
+
+
+def make_sample(model: ModelData, *, size: tuple[int, int] | None = None, augment: Augment | None = None,
+                rng: np.random.Generator | None = None, n_curve_points: int = 64,
+                masks: str = "dense") -> dict:
+    """The sample of ``model`` over all its decoded views (see the module docstring).
+
+    ``size``: output (H, W) (default the views' own, which must then agree); ``augment`` with
+    ``rng``: random scale / crop / blur per view; ``masks``: "dense" adds ``curve_masks``,
+    "sparse" keeps only ``curve_pixels``.
+    """
+    if masks not in ("dense", "sparse"):
+        raise ValueError(f"masks must be 'dense' or 'sparse', got {masks!r}")
+    if not model.views:
+        raise DataError(f"model {model.model_id}: no views")
+    if size is None and len({(v.camera.height, v.camera.width) for v in model.views}) > 1:
+        raise DataError(f"model {model.model_id}: views differ in size; pass size=(H, W)")
+    warps = [ViewWarp.plan(v.camera.width, v.camera.height, size, augment, rng) for v in model.views]
+    wo, ho = warps[0].out
+    pix = [w.pixels(v.yx, v.ids) for v, w in zip(model.views, warps)]
+    curve_ids = np.unique(np.concatenate([i for _, i in pix])) if pix else np.zeros(0, np.int64)
+    by_id = model.curves.by_id()
+    unknown = [int(i) for i in curve_ids if int(i) not in by_id]
+    if unknown:
+        raise DataError(f"model {model.model_id}: curve ids {unknown[:5]} in the masks but not in curves.json")
+    curves = [by_id[int(i)] for i in curve_ids]
+    rows = [np.column_stack([np.full(len(i), v), np.searchsorted(curve_ids, i), yx])
+            for v, (yx, i) in enumerate(pix)]
+    curve_pixels = np.concatenate(rows).astype(np.int64) if rows else np.zeros((0, 4), np.int64)
+    vecs = [curve_params_vector(c) for c in curves]
+    dim = max([MIN_PARAM_DIM, *map(len, vecs)])
+    params = np.zeros((len(curves), dim), np.float32)
+    for q, p in enumerate(vecs):
+        params[q, :len(p)] = p
+    out = {
+        "model_id": model.model_id,
+        "view_ids": np.array([v.index for v in model.views], np.int64),
+        "rgb": np.stack([w.rgb(v.rgb) for v, w in zip(model.views, warps)]),
+        "depth": np.stack([w.depth(v.depth) for v, w in zip(model.views, warps)]),
+        "fg": np.stack([w.mask(v.fg) for v, w in zip(model.views, warps)]),
+        "K": np.stack([w.K(v.camera.K) for v, w in zip(model.views, warps)]),
+        "w2c": np.stack([v.camera.w2c for v in model.views]),
+        "curve_ids": curve_ids.astype(np.int64),
+        "curve_types": np.array([CURVE_CLASS_IDS[c.type] for c in curves], np.int64),
+        "curve_pixels": curve_pixels,
+        "curve_points": np.stack([arc_length_points(c, n_curve_points) for c in curves]).astype(np.float32)
+        if curves else np.zeros((0, n_curve_points, 3), np.float32),
+        "curve_params": params,
+        "curve_param_len": np.array([len(p) for p in vecs], np.int64),
+    }
+    if masks == "dense":
+        dense = np.zeros((len(model.views), len(curves), ho, wo), bool)
+        dense[tuple(curve_pixels.T)] = True
+        out["curve_masks"] = dense
+    return out
