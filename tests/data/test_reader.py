@@ -1,0 +1,98 @@
+"""The torch-free reader over every kind of source: what it returns equals what was written."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from wireframe100k import layout
+from wireframe100k.data import iter_models, list_model_ids, read_model
+from wireframe100k.errors import DataError
+
+
+
+def assert_matches_folder(m, folder, doc, n_views):
+    assert m.curves.to_dict() == doc.to_dict()
+    assert m.scene == layout.read_json(folder / layout.SCENE_FILE)
+    assert [v.index for v in m.views] == list(range(n_views))
+    assert m.extra == {layout.MESH_FILE: (folder / layout.MESH_FILE).read_bytes()}
+    for v in m.views:
+        np.testing.assert_array_equal(v.rgb, layout.read_rgb(folder / layout.view_name(v.index, "rgb.png")))
+        np.testing.assert_array_equal(v.depth, layout.read_depth(folder / layout.view_name(v.index, "depth.exr")))
+        np.testing.assert_array_equal(v.fg, layout.read_fg(folder / layout.view_name(v.index, "fg.png")))
+        yx, ids = layout.read_curve_pixels(folder / layout.view_name(v.index, "curves.npz"))
+        np.testing.assert_array_equal(v.yx, yx)
+        np.testing.assert_array_equal(v.ids, ids)
+        meta = layout.read_json(folder / layout.view_name(v.index, "view.json"))
+        assert v.camera.to_dict() == {k: meta[k] for k in ("K", "w2c", "width", "height")}
+        assert v.visible == {int(k): c for k, c in meta["visible"].items()}
+        assert v.rgb.dtype == np.uint8 and v.depth.dtype == np.float32 and v.fg.dtype == bool
+        assert v.fg.sum() > 0 and (v.depth > 0).sum() > 0 and len(v.yx) > 100
+
+
+def test_every_source_kind_gives_what_was_written(built):
+    split, models, docs = built["split"], built["models"], built["docs"]
+    ids, n, per = built["ids"], built["n_views"], built["per_shard"]
+    shard0 = split / "shard-000000.tar"
+    assert list_model_ids(split) == ids
+    assert list_model_ids(f"file://{split}") == ids
+    assert list_model_ids(shard0) == ids[:per]
+    assert list_model_ids(built["root"] / "models") == ids
+    assert list_model_ids(models[ids[3]]) == [ids[3]]
+    for m in iter_models(split):
+        assert_matches_folder(m, models[m.model_id], docs[m.model_id], n)
+    for source in (split, shard0, built["root"] / "models", models[ids[1]]):
+        assert_matches_folder(read_model(source, ids[1]), models[ids[1]], docs[ids[1]], n)
+    assert read_model(models[ids[4]]).model_id == ids[4]
+
+
+def test_views_subset_is_decoded_in_the_order_asked(built):
+    m = read_model(built["split"], built["ids"][5], views=[3, 0])
+    assert [v.index for v in m.views] == [3, 0]
+
+
+def test_missing_model_and_ambiguous_source(built):
+    split = built["split"]
+    with pytest.raises(DataError, match="'nope' not found"):
+        read_model(split, "nope")
+    with pytest.raises(DataError, match="pass model_id"):
+        read_model(split)
+    with pytest.raises(DataError, match="shard holds several models"):
+        read_model(split / "shard-000000.tar")
+    with pytest.raises(DataError, match="no such file"):
+        read_model(built["root"] / "absent")
+    with pytest.raises(DataError, match=r"v009.view.json: missing"):
+        read_model(split, built["ids"][0], views=[9])
+
+
+def test_reader_imports_without_torch():
+    code = ("import sys, wireframe100k.data as d; d.read_model; d.sample_points; d.Augment; "
+            "assert 'torch' not in sys.modules and 'webdataset' not in sys.modules")
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_truncated_shard_names_shard_and_member(built, tmp_path):
+    data = (built["split"] / "shard-000000.tar").read_bytes()
+    for cut in (len(data) // 2 + 100, 512 * 40 + 7, len(data) - 10240):
+        bad = tmp_path / "bad.tar"
+        bad.write_bytes(data[:cut])
+        with pytest.raises(DataError) as e:
+            list(iter_models(bad))
+        msg = str(e.value)
+        assert str(bad) in msg and "truncated" in msg
+        assert any(f"after member {m}." in msg or f"ends after member {m}." in msg for m in built["ids"][:2])
+
+
+def test_corrupt_member_names_shard_and_member(built, tmp_path):
+    data = bytearray((built["split"] / "shard-000000.tar").read_bytes())
+    member = f"{built['ids'][1]}.v002.depth.exr"
+    name = member.encode()
+    at = data.index(name) + 512  # the member's data follows its 512-byte header
+    data[at + 200:at + 400] = b"\x00" * 200
+    bad = tmp_path / "corrupt.tar"
+    bad.write_bytes(bytes(data))
+    with pytest.raises(DataError, match=rf"{bad}: member {member}: not a readable EXR"):
+        list(iter_models(bad))
