@@ -1,0 +1,299 @@
+"""Occlusion-aware instance masks of a model's 3D curves in one view (DATASET.md section 3).
+
+Pipeline for one view (all curves at once, numpy):
+
+1. Sample: each curve is resampled by arc length from a dense polyline built once per model
+   (``PreparedCurves``), with a world spacing chosen per curve from the camera so that consecutive
+   projected samples are at most ``_SAMPLE_PX`` (< 0.5) pixels apart: spacing = 0.45 px * z_min /
+   (f * sqrt(1 + r^2)), z_min the nearest camera z of the curve's bounding box and r the largest
+   normalised image radius (the projection's Lipschitz bound in the frame).
+2. Project with K and w2c; a sample is *in the frustum* when z > ``NEAR`` and it falls inside the
+   image rectangle [-0.5, W - 0.5] x [-0.5, H - 0.5].
+3. Visibility (``VisibilityTest``): the sample at image point q and camera depth z is visible when
+   the largest rendered depth among the 4 pixel centres around q (the 2x2 cell containing q, with
+   no-hit pixels as +inf) is >= z - tol, tol = ``depth_tolerance_m`` + ``depth_tolerance_px`` * z / f.
+   Why this footprint: for a surface that is planar around the point, its depth is affine in the
+   image, and an affine function's maximum over a cell's corners is >= its value at any point in
+   the cell, so a point on a visible surface passes without any slack; on a silhouette or a hole
+   rim the cell straddles the outline and a corner sees the farther background, so the point
+   passes; in a concave crease the depth is a ridge along the crease and the best corner lies
+   within a pixel of it, which the slope term covers; a point behind a surface by more than tol,
+   with all four corners on that surface, fails. See docs/masks.md for the measurements.
+4. Draw: every pixel whose centre is within ``width_px / 2`` of a visible sample is in that curve's
+   mask (samples < 0.5 px apart make this the pixels within width/2 of the visible curve, to
+   0.03 px). Pixels are unique per curve and kept once per curve, so shared pixels repeat across ids.
+5. Curves with fewer than ``min_visible_px`` pixels are dropped from the view.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Iterable, Sequence
+
+import numpy as np
+
+from ..cameras import Camera
+from ..curves import Curve, CurvesDocument
+from ..errors import MaskError
+from ..recipe import MaskConfig
+
+# Camera-plane clip for curve samples, metres (as the z-buffer's default near plane).
+NEAR = 1e-3
+# Largest projected distance between consecutive samples, pixels (the brief asks for < 0.5).
+_SAMPLE_PX = 0.45
+# Dense polyline per parametric piece (a full ellipse, or one Bezier segment): chord sagitta of a
+# circle is r (1 - cos(pi / 1024)) = 4.7e-6 r, far below a pixel for any object in the frame.
+_TABLE_PER_PIECE = 1024
+# Upper bound on samples of one curve in one view: reached only by curves passing within a few
+# millimetres of the camera plane (a 1 m curve at f = 700 px needs z < 7 mm to hit it).
+_MAX_SAMPLES = 1 << 18
+MAX_CURVE_ID = np.iinfo(np.uint16).max
+
+
+@dataclass(frozen=True)
+class ViewMasks:
+    """The curve pixels of one view.
+
+    ``yx`` (N, 2) uint16 pixel rows/columns and ``ids`` (N,) uint16 curve ids, sorted by (id, y, x),
+    a pixel shared by k curves appearing k times; ``visible`` {curve id: pixel count} for the curves
+    kept in the view (count >= ``min_visible_px``); ``visible_fraction`` {curve id: visible share of
+    its in-frustum samples} for every selected curve (0.0 when no sample is in the frustum).
+    """
+
+    yx: np.ndarray
+    ids: np.ndarray
+    visible: dict[int, int]
+    visible_fraction: dict[int, float]
+    width: int
+    height: int
+
+    def instance_masks(self) -> tuple[np.ndarray, np.ndarray]:
+        """(ids (Q,) int64 sorted, masks (Q, H, W) bool), as ``layout.instance_masks``."""
+        from ..layout import instance_masks
+
+        return instance_masks(self.yx, self.ids, self.height, self.width)
+
+
+def select_curves(curves: Iterable[Curve], which: str) -> list[Curve]:
+    """The curves that become instances: ``sharp`` (default), ``non_seam`` or ``all``."""
+    if which == "sharp":
+        return [c for c in curves if c.sharp]
+    if which == "non_seam":
+        return [c for c in curves if not c.seam]
+    if which == "all":
+        return list(curves)
+    raise MaskError(f"masks.curves must be 'sharp', 'non_seam' or 'all', got {which!r}")
+
+
+class PreparedCurves:
+    """Curves as dense polylines with cumulative arc length, built once and resampled per view.
+
+    ``ids`` (C,) int64 sorted ascending; ``lengths`` (C,) metres; ``bbox`` (C, 2, 3) world.
+    Zero-length curves are kept (length 0) and yield a single sample.
+    """
+
+    def __init__(self, curves: Iterable[Curve]):
+        curves = sorted(curves, key=lambda c: c.id)
+        ids = np.array([c.id for c in curves], dtype=np.int64)
+        if len(ids) and (ids.min() < 0 or ids.max() > MAX_CURVE_ID):
+            raise MaskError(f"curve ids must be in [0, {MAX_CURVE_ID}] (uint16 masks), "
+                            f"got {int(ids.min())}..{int(ids.max())}")
+        if len(np.unique(ids)) != len(ids):
+            raise MaskError("duplicate curve ids")
+        self.curves = curves
+        self.ids = ids
+        self.sharp = np.array([c.sharp for c in curves], dtype=bool)
+        self.seam = np.array([c.seam for c in curves], dtype=bool)
+        pts, arcs, starts = [], [], [0]
+        for c in curves:
+            t0, t1 = c.domain()
+            if c.type == "line":
+                n = 2
+            else:
+                pieces = max(1, int(math.ceil(t1 - t0))) if c.type == "bezier" else 1
+                n = _TABLE_PER_PIECE * pieces + 1
+            p = c.points(np.linspace(t0, t1, n))
+            pts.append(p)
+            arcs.append(np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p, axis=0), axis=1))]))
+            starts.append(starts[-1] + n)
+        self.lengths = np.array([a[-1] for a in arcs]) if arcs else np.zeros(0)
+        # One global, strictly increasing arc coordinate: curve k occupies [offset_k, offset_k + L_k]
+        # with a gap of 1 between curves, so one np.interp call resamples every curve at once.
+        self.offsets = np.concatenate([[0.0], np.cumsum(self.lengths + 1.0)[:-1]]) if arcs else np.zeros(0)
+        if arcs:
+            self._s = np.concatenate([a + o for a, o in zip(arcs, self.offsets)])
+            self._p = np.concatenate(pts)
+            self.bbox = np.stack([np.stack([p.min(axis=0), p.max(axis=0)]) for p in pts])
+        else:
+            self._s, self._p, self.bbox = np.zeros(0), np.zeros((0, 3)), np.zeros((0, 2, 3))
+
+    def __len__(self) -> int:
+        return len(self.ids)
+
+    def subset(self, which: str) -> np.ndarray:
+        """Indices (into ``ids``) of the curves selected by ``masks.curves``."""
+        if which == "sharp":
+            return np.nonzero(self.sharp)[0]
+        if which == "non_seam":
+            return np.nonzero(~self.seam)[0]
+        if which == "all":
+            return np.arange(len(self.ids))
+        raise MaskError(f"masks.curves must be 'sharp', 'non_seam' or 'all', got {which!r}")
+
+    def sample(self, index: np.ndarray, spacing: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Points (N, 3) uniformly spaced by arc length, at most ``spacing[k]`` apart on curve
+        ``index[k]`` (both ends included), and the position in ``index`` of each point's curve (N,)."""
+        L = self.lengths[index]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            count = np.where(L > 0, np.ceil(L / spacing) + 1, 1)
+        count = np.minimum(count, _MAX_SAMPLES).astype(np.int64)
+        owner = np.repeat(np.arange(len(index)), count)
+        first = np.cumsum(count) - count
+        k = np.arange(int(count.sum())) - first[owner]
+        step = np.where(count > 1, L / np.maximum(count - 1, 1), 0.0)
+        s = self.offsets[index][owner] + k * step[owner]
+        pts = np.stack([np.interp(s, self._s, self._p[:, j]) for j in range(3)], axis=1)
+        return pts, owner
+
+
+def prepare_curves(curves) -> PreparedCurves:
+    """``PreparedCurves`` from a ``CurvesDocument``, a sequence of ``Curve`` or a ``PreparedCurves``."""
+    if isinstance(curves, PreparedCurves):
+        return curves
+    if isinstance(curves, CurvesDocument):
+        curves = curves.curves
+    return PreparedCurves(curves)
+
+
+def check_depth(depth, camera: Camera, where: str = "depth") -> np.ndarray:
+    """The depth map as float32 (H, W), or ``MaskError`` if its size differs from the camera's or
+    it holds NaN or negative values."""
+    depth = np.asarray(depth)
+    if depth.ndim != 2 or depth.shape != (camera.height, camera.width):
+        raise MaskError(f"{where}: depth map is {depth.shape}, the camera is "
+                        f"{camera.width}x{camera.height} (expected shape ({camera.height}, {camera.width}))")
+    depth = depth.astype(np.float32, copy=False)
+    if np.isnan(depth).any():
+        raise MaskError(f"{where}: depth map holds NaN")
+    if (depth < 0).any():
+        raise MaskError(f"{where}: depth map holds negative values (0 means no hit)")
+    return depth
+
+
+class VisibilityTest:
+    """The visibility test of one view (module docstring, step 3).
+
+    ``depth`` (H, W) float32 camera z, 0 = no hit; the tolerances from ``cfg``.
+    """
+
+    def __init__(self, camera: Camera, depth, cfg: MaskConfig, where: str = "depth"):
+        self.camera = camera
+        self.W, self.H = int(camera.width), int(camera.height)
+        d = check_depth(depth, camera, where)
+        far = np.where(d > 0, d, np.inf).astype(np.float32)
+        # cellmax[j, i] = max depth over pixel centres (j-1..j, i-1..i): the 2x2 cell whose top-left
+        # centre is (i-1, j-1). Cells on the border reach one pixel outside the image, padded by
+        # linear extrapolation (exact for a plane) or, next to a discontinuity, the border pixel.
+        edge = np.pad(far, 1, mode="edge")
+        if min(self.W, self.H) >= 2:
+            with np.errstate(invalid="ignore"):
+                p = np.pad(far, 1, mode="reflect", reflect_type="odd")
+            p = np.where(np.isfinite(p), p, edge)
+        else:
+            p = edge
+        self.cellmax = np.maximum(np.maximum(p[:-1, :-1], p[:-1, 1:]), np.maximum(p[1:, :-1], p[1:, 1:]))
+        K = np.asarray(camera.K, dtype=np.float64)
+        self.f = float(math.sqrt(K[0, 0] * K[1, 1]))
+        self.tol_m = float(cfg.depth_tolerance_m)
+        self.tol_px = float(cfg.depth_tolerance_px)
+
+    def project(self, points) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """uv (N, 2) pixels, camera z (N,), and in-frustum flags (N,) of world points (N, 3)."""
+        w2c = np.asarray(self.camera.w2c, dtype=np.float64)
+        K = np.asarray(self.camera.K, dtype=np.float64)
+        pc = np.asarray(points, dtype=np.float64) @ w2c[:3, :3].T + w2c[:3, 3]
+        z = pc[:, 2]
+        front = z > NEAR
+        zs = np.where(front, z, 1.0)
+        u = (K[0, 0] * pc[:, 0] + K[0, 1] * pc[:, 1]) / zs + K[0, 2]
+        v = K[1, 1] * pc[:, 1] / zs + K[1, 2]
+        inside = front & (u >= -0.5) & (u <= self.W - 0.5) & (v >= -0.5) & (v <= self.H - 0.5)
+        return np.stack([u, v], axis=1), z, inside
+
+    def visible(self, uv: np.ndarray, z: np.ndarray, inside: np.ndarray) -> np.ndarray:
+        """Visibility flags (N,) of projected samples (``inside`` from ``project``)."""
+        i = np.floor(np.where(inside, uv[:, 0], 0.0)).astype(np.int64) + 1
+        j = np.floor(np.where(inside, uv[:, 1], 0.0)).astype(np.int64) + 1
+        tol = self.tol_m + self.tol_px * z / self.f
+        return inside & (self.cellmax[j, i] >= z - tol)
+
+    def sample_spacing(self, bbox: np.ndarray) -> np.ndarray:
+        """World spacing (C,) that keeps projected samples of curves with boxes (C, 2, 3) under
+        ``_SAMPLE_PX`` apart anywhere in the frame."""
+        w2c = np.asarray(self.camera.w2c, dtype=np.float64)
+        K = np.asarray(self.camera.K, dtype=np.float64)
+        corners = np.stack([bbox[:, [a, b, c], [0, 1, 2]] for a in (0, 1) for b in (0, 1) for c in (0, 1)],
+                           axis=1)  # (C, 8, 3)
+        zc = corners @ w2c[2, :3] + w2c[2, 3]
+        zmin = np.maximum(zc.min(axis=1), NEAR)
+        cx, cy = K[0, 2], K[1, 2]
+        rx = max(abs(-0.5 - cx), abs(self.W - 0.5 - cx)) / K[0, 0]
+        ry = max(abs(-0.5 - cy), abs(self.H - 0.5 - cy)) / K[1, 1]
+        fmax = max(K[0, 0], K[1, 1]) * math.sqrt(1.0 + rx * rx + ry * ry)
+        return _SAMPLE_PX * zmin / fmax
+
+
+def _stamp(uv: np.ndarray, owner: np.ndarray, radius: float, W: int, H: int) -> np.ndarray:
+    """Sorted unique keys owner * H * W + y * W + x of the pixels within ``radius`` of the points."""
+    m = int(math.floor(2 * radius)) + 1  # integer centres in [u - r, u + r]: at most m per axis
+    x0 = np.ceil(uv[:, 0] - radius).astype(np.int64)
+    y0 = np.ceil(uv[:, 1] - radius).astype(np.int64)
+    off = np.arange(m)
+    px = x0[:, None, None] + off[None, None, :]  # (N, 1, m)
+    py = y0[:, None, None] + off[None, :, None]  # (N, m, 1)
+    d2 = (px - uv[:, 0, None, None]) ** 2 + (py - uv[:, 1, None, None]) ** 2
+    ok = (d2 <= radius * radius * (1 + 1e-9)) & (px >= 0) & (px < W) & (py >= 0) & (py < H)
+    n, a, b = np.nonzero(ok)
+    keys = owner[n] * (H * W) + (y0[n] + a) * W + (x0[n] + b)
+    return np.unique(keys)
+
+
+def curve_masks(curves, camera: Camera, depth, cfg: MaskConfig | None = None,
+                where: str = "depth") -> ViewMasks:
+    """Occlusion-aware curve pixels of one view (see the module docstring).
+
+    ``curves``: a ``CurvesDocument``, a sequence of ``Curve`` (world frame, metres) or a
+    ``PreparedCurves`` (faster when one model has many views); ``camera``: the view's ``Camera``;
+    ``depth`` (H, W) camera z in metres, 0 where nothing was hit; ``cfg``: ``recipe.MaskConfig``.
+    ``where`` names the depth map in errors. Raises ``MaskError`` on a depth map of the wrong size
+    or with NaN/negative values, and on curve ids outside uint16.
+    """
+    cfg = MaskConfig() if cfg is None else cfg
+    prepared = prepare_curves(curves)
+    test = VisibilityTest(camera, depth, cfg, where)
+    W, H = test.W, test.H
+    sel = prepared.subset(cfg.curves)
+    ids = prepared.ids[sel]
+    if len(sel) == 0:
+        return ViewMasks(np.zeros((0, 2), np.uint16), np.zeros(0, np.uint16), {}, {}, W, H)
+    pts, owner = prepared.sample(sel, test.sample_spacing(prepared.bbox[sel]))
+    uv, z, inside = test.project(pts)
+    vis = test.visible(uv, z, inside)
+    n_in = np.bincount(owner, weights=inside, minlength=len(sel))
+    n_vis = np.bincount(owner, weights=vis, minlength=len(sel))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        frac = np.where(n_in > 0, n_vis / np.maximum(n_in, 1), 0.0)
+
+    keys = _stamp(uv[vis], owner[vis], cfg.width_px / 2.0, W, H)
+    k = keys // (H * W)
+    counts = np.bincount(k, minlength=len(sel))
+    keep = counts >= cfg.min_visible_px
+    keys = keys[keep[k]]
+    k = keys // (H * W)
+    rem = keys - k * (H * W)
+    yx = np.stack([rem // W, rem % W], axis=1).astype(np.uint16)
+    visible = {int(ids[q]): int(counts[q]) for q in np.nonzero(keep & (counts > 0))[0]}
+    fractions = {int(ids[q]): float(frac[q]) for q in range(len(sel))}
+    return ViewMasks(yx=yx, ids=ids[k].astype(np.uint16), visible=visible,
+                     visible_fraction=fractions, width=W, height=H)

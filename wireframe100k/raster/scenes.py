@@ -1,0 +1,147 @@
+"""Synthetic scenes with known answers for the raster tests: meshes built here (boxes, a plate with a
+through hole, a cylinder), their exact curves, and ground-truth visibility by ray casting against
+the triangles in world space (Moller-Trumbore), independent of the z-buffer and its depth test."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import trimesh
+
+from wireframe100k import cameras
+from wireframe100k.cameras import Camera
+from wireframe100k.curves import Ellipse, Line
+
+
+def camera(eye, target, width=256, height=256, fov_deg=40.0) -> Camera:
+    K = cameras.intrinsics(width, height, cameras.focal_from_fov(math.radians(fov_deg), width))
+    return Camera(K=K, w2c=cameras.look_at(eye, target), width=width, height=height)
+
+
+def box_mesh(lo, hi) -> trimesh.Trimesh:
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    m = trimesh.creation.box(extents=hi - lo)
+    m.apply_translation((lo + hi) / 2)
+    return m
+
+
+def box_curves(lo, hi, first_id: int) -> list[Line]:
+    """The 12 edges of the axis-aligned box [lo, hi], ids first_id..first_id + 11."""
+    c = np.array([[x, y, z] for z in (lo[2], hi[2]) for y in (lo[1], hi[1]) for x in (lo[0], hi[0])])
+    edges = [(0, 1), (2, 3), (4, 5), (6, 7), (0, 2), (1, 3), (4, 6), (5, 7), (0, 4), (1, 5), (2, 6), (3, 7)]
+    return [Line(id=first_id + i, p0=c[a], p1=c[b]) for i, (a, b) in enumerate(edges)]
+
+
+def plate_with_hole(half: float, thickness: float, radius: float, n: int = 256) -> trimesh.Trimesh:
+    """Square plate [-half, half]^2 x [0, thickness] with a vertical through hole of ``radius`` at
+    the origin; ``n`` (a multiple of 8) segments on the hole, whose polygon is inscribed in the circle."""
+    assert n % 8 == 0
+    th = 2 * np.pi * np.arange(n) / n
+    circ = radius * np.stack([np.cos(th), np.sin(th)], 1)
+    d = np.stack([np.cos(th), np.sin(th)], 1)
+    sq = d * (half / np.abs(d).max(axis=1))[:, None]  # the square boundary along the same rays
+    V, F = [], []
+
+    def ring(z):
+        base = len(V)
+        V.extend([[x, y, z] for x, y in circ])
+        V.extend([[x, y, z] for x, y in sq])
+        return base
+
+    top, bot = ring(thickness), ring(0.0)
+    for k in range(n):
+        k1 = (k + 1) % n
+        for base, flip in ((top, False), (bot, True)):
+            a, b, c, e = base + k, base + k1, base + n + k1, base + n + k
+            tris = [(a, c, b), (a, e, c)] if not flip else [(a, b, c), (a, c, e)]
+            F.extend(tris)
+        # hole wall (faces the axis) and outer wall
+        F.extend([(top + k, top + k1, bot + k1), (top + k, bot + k1, bot + k)])
+        F.extend([(top + n + k, bot + n + k, bot + n + k1), (top + n + k, bot + n + k1, top + n + k1)])
+    return trimesh.Trimesh(np.array(V), np.array(F), process=False)
+
+
+def plate_curves(half: float, thickness: float, radius: float) -> list:
+    """Plate edges (ids 0-11) and the hole rims: top (id 20) and bottom (id 21)."""
+    curves = box_curves([-half, -half, 0.0], [half, half, thickness], 0)
+    for cid, z in ((20, thickness), (21, 0.0)):
+        curves.append(Ellipse(id=cid, center=[0, 0, z], normal=[0, 0, 1.0], major=[1.0, 0, 0],
+                              a=radius, b=radius))
+    return curves
+
+
+def cylinder(radius: float, height: float, sections: int = 256):
+    """Cylinder standing on z = 0 and its curves: rims (ids 0 bottom, 1 top) and the seam (id 2)."""
+    m = trimesh.creation.cylinder(radius=radius, height=height, sections=sections)
+    m.apply_translation([0, 0, height / 2])
+    curves = [Ellipse(id=0, center=[0, 0, 0.0], normal=[0, 0, 1.0], major=[1.0, 0, 0], a=radius, b=radius),
+              Ellipse(id=1, center=[0, 0, height], normal=[0, 0, 1.0], major=[1.0, 0, 0], a=radius, b=radius),
+              Line(id=2, p0=[radius, 0, 0], p1=[radius, 0, height], sharp=False, seam=True)]
+    return m, curves
+
+
+def merge(*meshes) -> trimesh.Trimesh:
+    return trimesh.util.concatenate(meshes)
+
+
+def ray_visible(points, eye, mesh: trimesh.Trimesh, slack: float = 1e-3) -> np.ndarray:
+    """True where the segment from ``eye`` to each point (N, 3) hits no triangle more than
+    ``slack`` metres before the point: exact visibility against the mesh, no depth map involved."""
+    P = np.asarray(points, float)
+    eye = np.asarray(eye, float)
+    T = mesh.triangles  # (F, 3, 3)
+    v0, e1, e2 = T[:, 0], T[:, 1] - T[:, 0], T[:, 2] - T[:, 0]
+    vis = np.ones(len(P), bool)
+    for a in range(0, len(P), 256):
+        d = P[a:a + 256] - eye  # (R, 3), the point at t = 1
+        length = np.linalg.norm(d, axis=1)
+        pv = np.cross(d[:, None], e2[None])  # (R, F, 3)
+        det = np.einsum("fk,rfk->rf", e1, pv)
+        ok = np.abs(det) > 1e-14
+        inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
+        tv = eye - v0  # (F, 3)
+        u = np.einsum("fk,rfk->rf", tv, pv) * inv
+        qv = np.cross(tv, e1)  # (F, 3)
+        v = np.einsum("rk,fk->rf", d, qv) * inv
+        t = np.einsum("fk,fk->f", e2, qv)[None] * inv
+        hit = ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 0) & (t < 1 - slack / length[:, None])
+        vis[a:a + 256] = ~hit.any(axis=1)
+    return vis
+
+
+def ground_truth(curve, cam: Camera, mesh, spacing_px: float = 0.4, doubt_px: float = 1.5):
+    """Dense samples of ``curve`` with exact visibility: (uv (N, 2), state (N,)) where state is
+    1 = visible (the ray to the point hits nothing before it), 0 = robustly hidden (also hidden
+    for rays through the 8 image points ``doubt_px`` away, at the same camera depth: farther from an
+    occluding outline than a depth map with one sample per pixel can resolve), -1 = neither, or off
+    the image, or behind the camera."""
+    f = cam.K[0, 0]
+    z = cameras.to_camera(curve.points(np.linspace(*curve.domain(), 64)), cam.w2c)[:, 2]
+    pts = curve.sample(spacing_px * max(0.05, z.min()) / f / 1.2)
+    uv, z = cam.project(pts)
+    inside = (z > 0) & np.all(np.isfinite(uv), 1) & (uv[:, 0] >= -0.5) & (uv[:, 0] <= cam.width - 0.5) \
+        & (uv[:, 1] >= -0.5) & (uv[:, 1] <= cam.height - 0.5)
+    vis = ray_visible(pts, cam.center, mesh) & inside
+    state = np.where(vis, 1, -1)
+    cand = np.nonzero(inside & ~vis)[0]
+    robust = np.ones(len(cand), bool)
+    for a in np.linspace(0, 2 * np.pi, 8, endpoint=False):
+        q = uv[cand] + doubt_px * np.array([np.cos(a), np.sin(a)])
+        p2 = cameras.pixels_to_world(q, z[cand], cam.K, cam.w2c)
+        robust &= ~ray_visible(p2, cam.center, mesh)
+    state[cand[robust]] = 0
+    return uv, state
+
+
+def step_block():
+    """A step: a slab [-0.5, 0.5] x [-0.5, 0.5] x [0, 0.2] with a block
+    [-0.3, 0.3] x [0, 0.35] x [0.2, 0.6] on it. The block's four bottom edges (ids 100, 101, 104,
+    105) are concave creases; the slab's and the block's other edges convex creases/silhouettes."""
+    lo1, hi1 = [-0.5, -0.5, 0.0], [0.5, 0.5, 0.2]
+    lo2, hi2 = [-0.3, 0.0, 0.2], [0.3, 0.35, 0.6]
+    mesh = merge(box_mesh(lo1, hi1), box_mesh(lo2, hi2))
+    return mesh, box_curves(lo1, hi1, 0) + box_curves(lo2, hi2, 100)
+
+
+CONCAVE_IDS = (100, 101, 104, 105)
