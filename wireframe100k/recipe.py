@@ -81,6 +81,9 @@ class CameraConfig(_Section):
     fov_deg: tuple[float, float] = Field(default=(40.0, 40.0), description="horizontal FOV range")
     stratified_azimuth: bool = True
     transforms_file: Optional[str] = Field(default=None, description="explicit NeRF transforms.json")
+    transforms_frame: Literal["world", "unit_cube"] = Field(
+        default="world", description="frame of transforms_file's poses: the world frame, or the "
+        "ABC-NEF unit cube (box scaled to largest side 1, centred at 0.5) as 'export nerf' writes")
 
 
 class RenderConfig(_Section):
@@ -90,6 +93,10 @@ class RenderConfig(_Section):
     adaptive_threshold: float = Field(default=0.05, ge=0, description="0 disables adaptive sampling")
     denoise: bool = False
     max_bounces: int = Field(default=4, ge=0)
+    filter_width_px: float = Field(default=1.5, ge=0.01, le=10, description="Cycles pixel filter width "
+                                   "(anti-aliasing of RGB; depth and index are sampled at pixel centres)")
+    model_timeout_s: float = Field(default=0.0, ge=0, description="a model rendering longer is killed "
+                                   "and fails; 0: no limit")
     threads: int = Field(default=0, ge=0, description="0: let the executor decide")
     models_per_worker: int = Field(default=50, ge=1, description="worker replaced after this many")
     worker_memory_mb: int = Field(default=6000, ge=256, description="worker replaced above this RSS")
@@ -102,6 +109,18 @@ class LightingConfig(_Section):
     sun_elevation_deg: tuple[float, float] = _range(15.0, 75.0)
     extra_lights: tuple[int, int] = _range(0, 2)
     color_temperature_k: tuple[float, float] = _range(3500.0, 7500.0)
+    environment_tint: tuple[float, float] = Field(default=(0.0, 0.3), description="[min, max] blend of a "
+                                           "colour-temperature tint into the HDRI or sky")
+    sky_type: Literal["SINGLE_SCATTERING", "MULTIPLE_SCATTERING", "PREETHAM", "HOSEK_WILKIE"] = Field(
+        default="MULTIPLE_SCATTERING", description="Blender sky texture model (no HDRI)")
+    sky_strength: tuple[float, float] = _range(0.3, 0.8)
+    sun_size_deg: tuple[float, float] = _range(0.5, 4.0)
+    sun_light_probability: float = Field(default=0.4, ge=0, le=1,
+                                         description="an extra light is a sun, else an area light")
+    area_light_power_w: tuple[float, float] = _range(100.0, 600.0)
+    area_light_size: tuple[float, float] = Field(default=(0.3, 2.0), description="[min, max] side, m")
+    light_distance: tuple[float, float] = Field(default=(2.0, 5.0), description="[min, max] from the "
+                                                "object's centre, m")
 
 
 class MaterialConfig(_Section):
@@ -109,18 +128,38 @@ class MaterialConfig(_Section):
     roughness: tuple[float, float] = _range(0.15, 0.8)
     clearcoat_probability: float = Field(default=0.2, ge=0, le=1)
     texture_probability: float = Field(default=0.6, ge=0, le=1)
+    texture_kinds: list[Literal["noise", "scratches", "brushed", "image"]] = Field(
+        default_factory=lambda: ["noise", "scratches", "brushed", "image"],
+        description="kinds a textured material draws from (image: only when textures are cached)")
+    texture_scale: tuple[float, float] = Field(default=(2.0, 12.0), description="[min, max] "
+                                               "procedural feature frequency, per m")
+    bump_strength: tuple[float, float] = _range(0.0, 0.3)
+    anisotropic: tuple[float, float] = Field(default=(0.5, 0.9), description="[min, max] of brushed metal")
 
 
 class GroundConfig(_Section):
     enabled: bool = True
     size: float = Field(default=40.0, gt=0, description="side of the ground plane, m")
     texture_probability: float = Field(default=0.7, ge=0, le=1)
+    image_probability: float = Field(default=0.5, ge=0, le=1, description="a textured ground uses a "
+                                     "cached image texture (when there is one), else a procedural one")
+    tile_size: tuple[float, float] = Field(default=(0.3, 2.0), description="[min, max] texture period, m")
+    roughness: tuple[float, float] = _range(0.3, 1.0)
 
 
 class AssetsConfig(_Section):
     cache_dir: Optional[str] = Field(default=None, description="downloaded HDRIs and textures")
     split: Literal["train", "val", "test"] = "train"
     required: list[str] = Field(default_factory=list, description="asset names that must be present")
+    val_fraction: float = Field(default=0.1, ge=0, le=1, description="share of assets held out for val "
+                                "(by a stable hash of the asset name)")
+    test_fraction: float = Field(default=0.1, ge=0, le=1, description="share held out for test")
+
+    @model_validator(mode="after")
+    def _fractions(self):
+        if self.val_fraction + self.test_fraction > 1:
+            raise ValueError("assets.val_fraction + assets.test_fraction must be at most 1")
+        return self
 
 
 class MaskConfig(_Section):

@@ -1,0 +1,193 @@
+"""Render one model in this process (which has imported bpy): build its scene once, then render
+every view by moving the camera, with Cycles' persistent data on so the scene is not re-synced.
+
+Each view is one Cycles render written as a multilayer EXR (Combined, Depth, Object Index) to a
+scratch folder, from which RGB, depth and the object mask are written in the layout of
+DATASET.md section 3 (atomically, by ``wireframe100k.layout``). ``scene.json`` is written last.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+import bpy
+import numpy as np
+
+from .. import layout
+from ..errors import RenderError
+from . import blender_scene as bs
+from .passes import read_passes
+
+GPU_BACKENDS = ("OPTIX", "CUDA", "HIP", "ONEAPI", "METAL")
+
+
+def load_mesh(path) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices (V, 3) float64 and triangles (F, 3) int64 of a mesh file, or ``RenderError`` if it
+    is missing, unreadable, empty, has non-finite vertices or faces indexing no vertex."""
+    import trimesh
+
+    path = Path(path)
+    if not path.is_file():
+        raise RenderError("mesh file not found", path=path)
+    try:
+        mesh = trimesh.load(path, process=False, force="mesh")
+        V = np.asarray(mesh.vertices, dtype=np.float64).reshape(-1, 3)
+        F = np.asarray(mesh.faces, dtype=np.int64).reshape(-1, 3)
+    except Exception as e:  # trimesh raises many types for a bad file
+        raise RenderError(f"cannot read the mesh ({type(e).__name__}: {e})", path=path) from None
+    if len(F) == 0 or len(V) == 0:
+        raise RenderError("mesh has no triangles: nothing to render", path=path)
+    bad = ~np.isfinite(V).all(axis=1)
+    if bad.any():
+        raise RenderError(f"mesh has {int(bad.sum())} of {len(V)} vertices with NaN or infinite "
+                          "coordinates", path=path)
+    if F.min() < 0 or F.max() >= len(V):
+        raise RenderError(f"mesh faces index vertices outside 0..{len(V) - 1}", path=path)
+    return V, F
+
+
+def prepare_out_dir(out_dir: Path) -> None:
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        probe = out_dir / f".write-test-{os.getpid()}"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as e:
+        raise RenderError(f"output folder cannot be created or written ({e.strerror or e})",
+                          path=out_dir) from None
+
+
+def select_device(device: str) -> str:
+    """``CPU`` or the GPU backend Cycles will use for ``device`` (``cpu`` | ``gpu`` | ``auto``)."""
+    if device == "cpu":
+        return "CPU"
+    prefs = bpy.context.preferences.addons["cycles"].preferences
+    for backend in GPU_BACKENDS:
+        try:
+            prefs.compute_device_type = backend
+        except TypeError:  # not compiled into this Blender
+            continue
+        prefs.get_devices()
+        found = [d for d in prefs.devices if d.type == backend]
+        if found:
+            for d in prefs.devices:
+                d.use = d.type == backend
+            return backend
+    if device == "gpu":
+        raise RenderError(f"render.device is 'gpu' but Cycles finds no GPU ({', '.join(GPU_BACKENDS)})")
+    return "CPU"
+
+
+def configure(settings: dict, backend: str, threads: int) -> None:
+    """Engine, sampling, passes, colour management and output format of the current scene, from
+    the scene's ``render`` dict (``scene.render_settings``)."""
+    s = bpy.context.scene
+    s.render.engine = "CYCLES"
+    cy = s.cycles
+    cy.device = "CPU" if backend == "CPU" else "GPU"
+    cy.samples = int(settings["samples"])
+    thr = float(settings["adaptive_threshold"])
+    cy.use_adaptive_sampling = thr > 0
+    if thr > 0:
+        cy.adaptive_threshold = thr
+    cy.use_denoising = bool(settings["denoise"])
+    if cy.use_denoising:
+        cy.denoiser = "OPENIMAGEDENOISE"
+    cy.max_bounces = int(settings["max_bounces"])
+    cy.filter_width = float(settings["filter_width_px"])
+    cy.seed = 0
+    r = s.render
+    r.use_persistent_data = True
+    r.threads_mode = "FIXED" if threads > 0 else "AUTO"
+    if threads > 0:
+        r.threads = threads
+    r.use_compositing = r.use_sequencer = False
+    r.film_transparent = False
+    # We convert Combined (scene linear) to sRGB ourselves; 'Standard' is the same curve, so what
+    # Blender would show is what we write.
+    s.display_settings.display_device = "sRGB"
+    s.view_settings.view_transform, s.view_settings.look = "Standard", "None"
+    s.view_settings.exposure, s.view_settings.gamma = 0.0, 1.0
+    vl = s.view_layers[0]
+    vl.use_pass_combined = vl.use_pass_z = vl.use_pass_object_index = True
+    im = r.image_settings
+    im.media_type = "MULTI_LAYER_IMAGE"
+    im.file_format = "OPEN_EXR_MULTILAYER"
+    im.color_depth, im.exr_codec = "32", "NONE"  # scratch file: no time spent compressing
+    r.use_file_extension = False
+
+
+def build(V: np.ndarray, F: np.ndarray, scene: dict, assets_root: Path | None, device: str,
+          threads: int):
+    """A fresh Blender scene for ``scene`` with the mesh (V, F); returns (camera, backend)."""
+    bs.reset()
+    backend = select_device(device)
+    configure(scene["render"], backend, threads)
+    obj = bs.add_mesh_object(V, F)
+    obj.data.materials.append(bs.object_material(scene["material"], assets_root))
+    if scene["ground"].get("enabled"):
+        bs.add_ground(scene["ground"], assets_root)
+    bs.setup_world(scene["lighting"], assets_root)
+    return bs.add_camera(), backend
+
+
+def render_model(mesh_path, scene: dict, out_dir, scratch_dir, device: str = "cpu", threads: int = 0,
+                 assets_dir=None) -> dict:
+    """Render every view of ``scene`` of the mesh at ``mesh_path`` into ``out_dir``.
+
+    ``assets_dir`` overrides the scene's ``assets.cache_dir``. Returns seconds: ``scene_build``,
+    ``cycles`` (wall time of Blender's render calls), ``cycles_sync`` and ``cycles_render`` (what
+    Cycles reports of it), ``write`` (reading passes, converting, writing files), ``total``; and
+    ``views``, ``device``. On failure no file written by this call is left behind.
+    """
+    t0 = time.perf_counter()
+    out_dir, scratch = Path(out_dir), Path(scratch_dir)
+    views = scene.get("cameras") or []
+    if not views:
+        raise RenderError("the scene has no cameras", path=out_dir)
+    prepare_out_dir(out_dir)
+    V, F = load_mesh(mesh_path)
+    root = assets_dir if assets_dir is not None else scene.get("assets", {}).get("cache_dir")
+    cam, backend = build(V, F, scene, None if root is None else Path(root), device, threads)
+    times = {"scene_build": time.perf_counter() - t0, "cycles": 0.0, "cycles_sync": 0.0,
+             "cycles_render": 0.0, "write": 0.0}
+    exr = scratch / f"render-{os.getpid()}.exr"
+    written: list[Path] = []
+    try:
+        for i, view in enumerate(views):
+            bs.set_view(cam, view)
+            bpy.context.scene.render.filepath = str(exr)
+            exr.unlink(missing_ok=True)
+            t = time.perf_counter()
+            result = bpy.ops.render.render(write_still=True)
+            times["cycles"] += time.perf_counter() - t
+            if "FINISHED" not in result or not exr.is_file():
+                raise RenderError(f"Blender did not render view {i} ({sorted(result)})", path=mesh_path)
+            t = time.perf_counter()
+            p = read_passes(exr, bs.OBJECT_PASS_INDEX)
+            times["cycles_sync"] += p["cycles_sync"]
+            times["cycles_render"] += p["cycles_render"]
+            for suffix, write, data in (("rgb.png", layout.write_rgb, p["rgb"]),
+                                        ("depth.exr", layout.write_depth, p["depth"]),
+                                        ("fg.png", layout.write_fg, p["fg"]),
+                                        ("view.json", layout.write_json,
+                                         {k: view[k] for k in ("K", "w2c", "width", "height")})):
+                path = out_dir / layout.view_name(i, suffix)
+                write(path, data)
+                written.append(path)
+            times["write"] += time.perf_counter() - t
+        path = out_dir / layout.SCENE_FILE
+        layout.write_json(path, {**scene, "blender_version": bpy.app.version_string})
+        written.append(path)
+    except BaseException:
+        for path in written:
+            path.unlink(missing_ok=True)
+        raise
+    finally:
+        exr.unlink(missing_ok=True)
+    times["total"] = time.perf_counter() - t0
+    times["views"] = len(views)
+    times["device"] = backend
+    return times

@@ -1,0 +1,228 @@
+"""``RenderWorker``: a child process that imports bpy and renders many models, one at a time.
+
+Blender leaks memory across long loops and can crash on bad input, so the renderer lives in a
+child process (multiprocessing ``spawn``: no state forked from the parent) that the parent
+replaces after ``models_per_worker`` models or as soon as its resident memory passes
+``worker_memory_mb``. An error in the child comes back as ``RenderError`` with its message; a
+child that dies (segfault, out-of-memory kill, timeout) becomes a ``RenderError`` too, and the
+next model gets a fresh child. The child's stdout/stderr (Blender's chatter) go to a log file,
+whose last lines are quoted when a child dies.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import logging
+import multiprocessing as mp
+import os
+import shutil
+import signal
+import tempfile
+import time
+import traceback
+from pathlib import Path
+
+from ..errors import RenderError, WireframeError
+
+log = logging.getLogger(__name__)
+
+START_TIMEOUT_S = 300.0  # importing bpy on a cold, busy machine can take a while
+LOG_TAIL_LINES = 15
+
+
+def _rss_mb(status_file: str = "/proc/self/status") -> tuple[float, float]:
+    """(current, peak) resident memory in MiB from /proc (Linux); (0, 0) where unavailable."""
+    try:
+        fields = dict(line.split(":", 1) for line in Path(status_file).read_text().splitlines() if ":" in line)
+        return (int(fields["VmRSS"].split()[0]) / 1024.0, int(fields["VmHWM"].split()[0]) / 1024.0)
+    except (OSError, KeyError, ValueError):
+        return 0.0, 0.0
+
+
+def _scratch_root() -> str | None:
+    """RAM-backed /dev/shm for the per-view scratch EXR where there is one, else the default."""
+    return "/dev/shm" if os.path.isdir("/dev/shm") and os.access("/dev/shm", os.W_OK) else None
+
+
+def _serve(conn, device: str, threads: int, log_path: str) -> None:
+    """Child main loop: ("render", kwargs) -> ("ok", timings) | ("error", WireframeError)."""
+    fd = os.open(log_path, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
+    os.dup2(fd, 1)
+    os.dup2(fd, 2)
+    scratch = tempfile.mkdtemp(prefix="wf100k-render-", dir=_scratch_root())
+    try:
+        try:
+            import bpy
+
+            from . import engine
+        except Exception as e:
+            conn.send(("error", RenderError(f"cannot import Blender (bpy) in the render worker: "
+                                            f"{type(e).__name__}: {e}")))
+            return
+        conn.send(("ready", {"pid": os.getpid(), "blender": bpy.app.version_string}))
+        while True:
+            try:
+                kind, payload = conn.recv()
+            except EOFError:  # the parent is gone
+                return
+            if kind == "close":
+                return
+            try:
+                timings = engine.render_model(**payload, scratch_dir=scratch, device=device, threads=threads)
+                timings["rss_mb"], timings["peak_rss_mb"] = _rss_mb()
+                conn.send(("ok", timings))
+            except WireframeError as e:
+                conn.send(("error", e))
+            except Exception as e:  # a bug or a Blender failure: report it, keep serving
+                traceback.print_exc()
+                conn.send(("error", RenderError(f"{type(e).__name__}: {e}", path=payload.get("mesh_path"))))
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
+
+
+class RenderWorker:
+    """Renders models in a child process; use as a context manager.
+
+    ``render_cfg``: a ``recipe.RenderConfig`` (device, worker limits, timeout); ``threads``: Cycles
+    threads (0: ``render_cfg.threads``, and 0 there: Blender's automatic count).
+    ``history`` holds one dict per model rendered: ``pid``, ``rss_mb``, ``peak_rss_mb``.
+    """
+
+    def __init__(self, render_cfg, threads: int = 0, log_dir=None):
+        self.cfg = render_cfg
+        self.threads = int(threads or render_cfg.threads)
+        self._own_log_dir = log_dir is None
+        self.log_dir = Path(tempfile.mkdtemp(prefix="wf100k-render-logs-") if log_dir is None else log_dir)
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        self._proc = None
+        self._conn = None
+        self._served = 0  # models served by the current child
+        self.children_started = 0
+        self.history: list[dict] = []
+
+    # --- lifecycle ---------------------------------------------------------------------------
+
+    def __enter__(self) -> "RenderWorker":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    @property
+    def pid(self) -> int | None:
+        return self._proc.pid if self._proc is not None else None
+
+    @property
+    def log_path(self) -> Path:
+        return self.log_dir / f"render-worker-{os.getpid()}.log"
+
+    def _start(self) -> None:
+        if importlib.util.find_spec("bpy") is None:
+            raise RenderError("rendering needs Blender as a Python module: pip install bpy==5.0.1 "
+                              "(see requirements.txt)")
+        ctx = mp.get_context("spawn")
+        parent, child = ctx.Pipe()
+        proc = ctx.Process(target=_serve, args=(child, self.cfg.device, self.threads, str(self.log_path)),
+                           name="wireframe100k-render")
+        proc.start()
+        child.close()
+        self._proc, self._conn, self._served = proc, parent, 0
+        self.children_started += 1
+        kind, payload = self._receive(START_TIMEOUT_S, "starting")
+        if kind != "ready":
+            self._stop(kill=True)
+            raise payload
+        log.debug("render worker pid %s ready (Blender %s)", payload["pid"], payload["blender"])
+
+    def _stop(self, kill: bool = False) -> None:
+        proc, conn = self._proc, self._conn
+        self._proc = self._conn = None
+        if proc is None:
+            return
+        if not kill and proc.is_alive():
+            try:
+                conn.send(("close", None))
+            except (OSError, EOFError):
+                pass
+            proc.join(30)
+        if proc.is_alive():
+            proc.kill()
+            proc.join(10)
+        conn.close()
+
+    def close(self) -> None:
+        """Stop the child (if any) and remove the log folder this worker made."""
+        self._stop()
+        if self._own_log_dir:
+            shutil.rmtree(self.log_dir, ignore_errors=True)
+
+    # --- talking to the child ----------------------------------------------------------------
+
+    def _log_tail(self) -> str:
+        try:
+            lines = self.log_path.read_text(errors="replace").splitlines()
+        except OSError:
+            return ""
+        return "\n".join(lines[-LOG_TAIL_LINES:])
+
+    def _died(self, doing: str) -> RenderError:
+        proc = self._proc
+        proc.join(5)
+        code = proc.exitcode
+        how = f"exit code {code}"
+        if code is not None and code < 0:
+            try:
+                how = f"killed by {signal.Signals(-code).name}"
+            except ValueError:
+                how = f"killed by signal {-code}"
+        tail = self._log_tail()
+        self._stop(kill=True)
+        return RenderError(f"the render worker (pid {proc.pid}) died ({how}) while {doing}"
+                           + (f"; last lines of its log:\n{tail}" if tail else ""))
+
+    def _receive(self, timeout: float | None, doing: str):
+        conn = self._conn
+        deadline = None if not timeout else time.monotonic() + timeout
+        while True:
+            wait = 1.0 if deadline is None else max(0.0, min(1.0, deadline - time.monotonic()))
+            try:
+                if conn.poll(wait):
+                    return conn.recv()
+            except (EOFError, OSError):
+                raise self._died(doing) from None
+            if not self._proc.is_alive():
+                raise self._died(doing)
+            if deadline is not None and time.monotonic() >= deadline:
+                pid = self._proc.pid
+                self._stop(kill=True)
+                raise RenderError(f"the render worker (pid {pid}) took over {timeout:g} s while "
+                                  f"{doing} and was killed (render.model_timeout_s)")
+
+    def render(self, mesh_path, scene: dict, out_dir, assets_dir=None) -> dict:
+        """Render every view of ``scene`` (``wireframe100k.scene.sample_scene``) of the mesh file
+        ``mesh_path`` into ``out_dir`` (DATASET.md section 3: ``vNNN.rgb.png``, ``.depth.exr``,
+        ``.fg.png``, ``.view.json`` and ``scene.json``). ``assets_dir`` overrides the scene's
+        asset cache folder. Returns timings in seconds (``scene_build``, ``cycles``,
+        ``cycles_sync``, ``cycles_render``, ``write``, ``total``) and ``views``, ``device``,
+        ``rss_mb``, ``peak_rss_mb``, ``pid``. Raises ``RenderError``.
+        """
+        if self._proc is None:
+            self._start()
+        payload = {"mesh_path": str(mesh_path), "scene": scene, "out_dir": str(out_dir),
+                   "assets_dir": None if assets_dir is None else str(assets_dir)}
+        pid = self._proc.pid
+        try:
+            self._conn.send(("render", payload))
+        except (OSError, EOFError):
+            raise self._died(f"receiving the model {mesh_path}") from None
+        kind, result = self._receive(self.cfg.model_timeout_s or None, f"rendering {mesh_path}")
+        self._served += 1
+        if kind == "error":
+            raise result
+        result["pid"] = pid
+        self.history.append({"pid": pid, "rss_mb": result["rss_mb"], "peak_rss_mb": result["peak_rss_mb"]})
+        if self._served >= self.cfg.models_per_worker or result["rss_mb"] > self.cfg.worker_memory_mb:
+            log.debug("replacing render worker %s after %d models at %.0f MiB", pid, self._served,
+                      result["rss_mb"])
+            self._stop()
+        return result
