@@ -1,0 +1,332 @@
+"""STEP / B-rep reading with OpenCASCADE (OCP): shape, unique edges, curve geometry, flags, mesh.
+
+Everything here is in the CAD frame (the STEP file's units, usually mm). The caller normalises.
+
+- ``read_step(path)`` -> ``TopoDS_Shape`` (``CadError`` for a missing, empty, unreadable or
+  surface-less file);
+- ``unique_edges(shape)`` -> the canonical edge order: ``TopExp.MapShapes(shape, TopAbs_EDGE)``
+  over the whole shape; the curve id is the 0-based index in that map;
+- ``edge_curve(edge_id, edge, tolerance)`` -> a ``Line``, ``Ellipse`` or ``BezierChain``;
+- ``edge_flags(shape, edges, sharp_angle_deg)`` -> (sharp, seam) per edge, from the faces around it;
+- ``triangulate(shape, linear, angular)`` -> vertices, faces, vertex normals, outward-facing.
+
+Curve direction follows the edge's underlying 3D curve and its parameter range
+(``BRepAdaptor_Curve.FirstParameter .. LastParameter``), not the edge's orientation in one face:
+an edge shared by two faces is used in both orientations, so only the curve's own parametrisation
+is a property of the edge (ABC's features YAML uses the same one).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import math
+import os
+import re
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+from OCP.Bnd import Bnd_Box
+from OCP.BRep import BRep_Tool
+from OCP.BRepAdaptor import BRepAdaptor_Curve, BRepAdaptor_Surface
+from OCP.BRepBndLib import BRepBndLib
+from OCP.BRepLib import BRepLib_ToolTriangulatedShape
+from OCP.BRepMesh import BRepMesh_IncrementalMesh
+from OCP.GeomAbs import GeomAbs_BezierCurve, GeomAbs_BSplineCurve, GeomAbs_C2, GeomAbs_Circle, \
+    GeomAbs_Ellipse, GeomAbs_Line
+from OCP.gp import gp_Pnt, gp_Pnt2d, gp_Vec
+from OCP.IFSelect import IFSelect_RetDone
+from OCP.ShapeAnalysis import ShapeAnalysis_Surface
+from OCP.STEPControl import STEPControl_Reader
+from OCP.TColStd import TColStd_Array1OfReal
+from OCP.TopAbs import TopAbs_EDGE, TopAbs_FACE, TopAbs_REVERSED
+from OCP.TopExp import TopExp
+from OCP.TopLoc import TopLoc_Location
+from OCP.TopoDS import TopoDS, TopoDS_Shape
+from OCP.TopTools import TopTools_IndexedDataMapOfShapeListOfShape, TopTools_IndexedMapOfShape
+
+from ..curves import BezierChain, Curve, Ellipse, Line
+from ..errors import CadError
+from .bezier import BezierFitError, bezier_chain
+
+# Fractions of an edge's parameter range at which the dihedral angle is measured.
+_DIHEDRAL_SAMPLES = np.linspace(0.0, 1.0, 7)[1:-1]
+
+CURVE_KINDS = {GeomAbs_Line: "line", GeomAbs_Circle: "circle", GeomAbs_Ellipse: "ellipse",
+               GeomAbs_BSplineCurve: "bspline", GeomAbs_BezierCurve: "bezier"}
+
+
+_ANSI = re.compile(r"\x1b\[[0-9;]*m")
+
+
+@contextlib.contextmanager
+def _native_output(lines: list[str]):
+    """Catch what OCCT prints straight to the process's stdout / stderr (the STEP parser's syntax
+    errors) into ``lines``, so a bad file gives one clean error instead of stray console text.
+
+    Redirects file descriptors 1 and 2 for the duration: the whole process's output, so keep the
+    block short (one file read).
+    """
+    libc = ctypes.CDLL(None)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = [os.dup(1), os.dup(2)]
+    with tempfile.TemporaryFile() as tmp:
+        try:
+            os.dup2(tmp.fileno(), 1)
+            os.dup2(tmp.fileno(), 2)
+            yield lines
+        finally:
+            libc.fflush(None)
+            os.dup2(saved[0], 1)
+            os.dup2(saved[1], 2)
+            for fd in saved:
+                os.close(fd)
+            tmp.seek(0)
+            text = _ANSI.sub("", tmp.read().decode(errors="replace"))
+            lines.extend(" ".join(t.replace("*", " ").split()) for t in text.splitlines() if t.strip())
+
+
+def read_step(path) -> TopoDS_Shape:
+    """The whole shape of a STEP file (all roots), or ``CadError`` naming what is wrong."""
+    path = Path(path)
+    if not path.is_file():
+        raise CadError("STEP file not found", path=path)
+    if path.stat().st_size == 0:
+        raise CadError("STEP file is empty", path=path)
+    with open(path, "rb") as f:
+        head = f.read(64).lstrip()
+    if not head.startswith(b"ISO-10303-21"):
+        raise CadError("not a STEP file (no ISO-10303-21 header)", path=path)
+    printed: list[str] = []
+    with _native_output(printed):
+        reader = STEPControl_Reader()
+        status = reader.ReadFile(str(path))
+        transferred = reader.TransferRoots() if status == IFSelect_RetDone else 0
+    if status != IFSelect_RetDone:
+        why = next((t for t in printed if "ERR" in t), printed[0] if printed else "")
+        raise CadError("STEP file cannot be parsed (truncated or corrupt)" + (f": {why}" if why else ""),
+                       path=path)
+    if transferred == 0:
+        raise CadError("STEP file has no solids or shells (no shape to transfer)", path=path)
+    shape = reader.OneShape()
+    if shape.IsNull() or _count(shape, TopAbs_FACE) == 0:
+        raise CadError("STEP file has no solids or shells (no faces)", path=path)
+    return shape
+
+
+def _count(shape, kind) -> int:
+    m = TopTools_IndexedMapOfShape()
+    TopExp.MapShapes_s(shape, kind, m)
+    return m.Extent()
+
+
+def edge_map_size(shape) -> int:
+    """Number of unique edges, degenerate ones included (the length of the canonical map)."""
+    return _count(shape, TopAbs_EDGE)
+
+
+def unique_edges(shape) -> list[tuple[int, object]]:
+    """(curve id, ``TopoDS_Edge``) of every non-degenerate edge, in canonical map order."""
+    m = TopTools_IndexedMapOfShape()
+    TopExp.MapShapes_s(shape, TopAbs_EDGE, m)
+    out = []
+    for i in range(1, m.Extent() + 1):
+        edge = TopoDS.Edge_s(m.FindKey(i))
+        if not BRep_Tool.Degenerated_s(edge):
+            out.append((i - 1, edge))
+    return out
+
+
+def bbox(shape) -> np.ndarray:
+    """Tight axis-aligned box of the exact geometry, [[xmin, ymin, zmin], [xmax, ymax, zmax]]."""
+    box = Bnd_Box()
+    BRepBndLib.AddOptimal_s(shape, box, False, False)
+    x0, y0, z0, x1, y1, z1 = box.Get()
+    return np.array([[x0, y0, z0], [x1, y1, z1]])
+
+
+def _xyz(p) -> list[float]:
+    return [p.X(), p.Y(), p.Z()]
+
+
+def curve_kind(edge) -> str:
+    """"line", "circle", "ellipse", "bspline", "bezier" or "other" (offset, other, ...)."""
+    return CURVE_KINDS.get(BRepAdaptor_Curve(edge).GetType(), "other")
+
+
+def _evaluator(adaptor: BRepAdaptor_Curve):
+    def evaluate(u: np.ndarray):
+        p, d = np.empty((len(u), 3)), np.empty((len(u), 3))
+        pnt, vec = gp_Pnt(), gp_Vec()
+        for i, ui in enumerate(u):
+            adaptor.D1(float(ui), pnt, vec)
+            p[i] = pnt.X(), pnt.Y(), pnt.Z()
+            d[i] = vec.X(), vec.Y(), vec.Z()
+        return p, d
+    return evaluate
+
+
+def _breaks(adaptor: BRepAdaptor_Curve) -> np.ndarray:
+    """Parameters where the curve is less than C2 (B-spline knots), ends included."""
+    n = adaptor.NbIntervals(GeomAbs_C2)
+    arr = TColStd_Array1OfReal(1, n + 1)
+    adaptor.Intervals(arr, GeomAbs_C2)
+    return np.array([arr.Value(i) for i in range(1, n + 2)])
+
+
+def edge_curve(curve_id: int, edge, tolerance: float) -> Curve:
+    """The edge as a curve primitive in the CAD frame (flags left at their defaults).
+
+    Lines and circles/ellipses are exact; everything else becomes a cubic Bezier chain within
+    ``tolerance`` (CAD units) of the edge's curve.
+    """
+    c = BRepAdaptor_Curve(edge)
+    u0, u1 = c.FirstParameter(), c.LastParameter()
+    kind = c.GetType()
+    if kind == GeomAbs_Line:
+        return Line(id=curve_id, p0=_xyz(c.Value(u0)), p1=_xyz(c.Value(u1)))
+    if kind in (GeomAbs_Circle, GeomAbs_Ellipse):
+        if kind == GeomAbs_Circle:
+            conic = c.Circle()
+            a = b = conic.Radius()
+        else:
+            conic = c.Ellipse()
+            a, b = conic.MajorRadius(), conic.MinorRadius()
+        ax = conic.Position()
+        return Ellipse(id=curve_id, center=_xyz(ax.Location()), normal=_xyz(ax.Direction()),
+                       major=_xyz(ax.XDirection()), a=a, b=b, t0=u0, t1=u1)
+    try:
+        segments, _ = bezier_chain(_evaluator(c), _breaks(c), tolerance)
+    except BezierFitError as e:
+        raise CadError(f"edge {curve_id}: {e}") from None
+    return BezierChain(id=curve_id, segments=segments)
+
+
+def _face_normal(surface: BRepAdaptor_Surface, uv, reversed_: bool):
+    """Unit outward normal at (u, v), or None where the surface is singular (a cone's apex)."""
+    p, du, dv = gp_Pnt(), gp_Vec(), gp_Vec()
+    surface.D1(uv[0], uv[1], p, du, dv)
+    n = np.cross(_xyz(du), _xyz(dv))
+    norm = np.linalg.norm(n)
+    if norm < 1e-12:
+        return None
+    return -n / norm if reversed_ else n / norm
+
+
+class _FaceSide:
+    """One face seen from one edge: UV of the edge's points on it, and the outward normal there."""
+
+    def __init__(self, edge, face):
+        self.face = face
+        self.surface = BRepAdaptor_Surface(face, False)
+        self.reversed = face.Orientation() == TopAbs_REVERSED
+        self.pcurve = BRep_Tool.CurveOnSurface_s(edge, face, 0.0, 0.0)
+        self._projector = None
+
+    def normal(self, u: float, point):
+        if self.pcurve is not None:
+            uv2 = self.pcurve.Value(u)
+            uv = (uv2.X(), uv2.Y())
+        else:  # no stored pcurve: project the 3D point (slower, only for odd files)
+            if self._projector is None:
+                self._projector = ShapeAnalysis_Surface(BRep_Tool.Surface_s(self.face))
+            uv2: gp_Pnt2d = self._projector.ValueOfUV(point, 1e-7)
+            uv = (uv2.X(), uv2.Y())
+        return _face_normal(self.surface, uv, self.reversed)
+
+
+def _max_dihedral(sides: list[_FaceSide], adaptor: BRepAdaptor_Curve) -> float:
+    """Largest angle (degrees) between the outward normals of any two sides, over the samples."""
+    u0, u1 = adaptor.FirstParameter(), adaptor.LastParameter()
+    worst = 0.0
+    for f in _DIHEDRAL_SAMPLES:
+        u = u0 + f * (u1 - u0)
+        point = adaptor.Value(u)
+        normals = [n for n in (s.normal(u, point) for s in sides) if n is not None]
+        for i in range(len(normals)):
+            for j in range(i + 1, len(normals)):
+                cos = float(np.clip(normals[i] @ normals[j], -1.0, 1.0))
+                worst = max(worst, math.degrees(math.acos(cos)))
+    return worst
+
+
+def edge_flags(shape, edges, sharp_angle_deg: float) -> list[tuple[bool, bool]]:
+    """(sharp, seam) for each ``(id, edge)`` of ``edges``.
+
+    ``seam``: the edge is closed on one of its faces (``BRep_Tool.IsClosed``: a periodic face's
+    seam). ``sharp``: the outward normals of the faces on its two sides differ by more than
+    ``sharp_angle_deg`` somewhere along it (a seam compares the face with itself across the seam),
+    or it bounds a single face (an open shell's border). An edge on no face (a free wire) is not
+    sharp: nothing is rendered there.
+    """
+    ancestors = TopTools_IndexedDataMapOfShapeListOfShape()
+    TopExp.MapShapesAndAncestors_s(shape, TopAbs_EDGE, TopAbs_FACE, ancestors)
+    out = []
+    for _, edge in edges:
+        faces = []
+        if ancestors.Contains(edge):
+            for f in ancestors.FindFromKey(edge):
+                if not any(f.IsSame(g) for g in faces):
+                    faces.append(f)
+        faces = [TopoDS.Face_s(f) for f in faces]
+        seam_faces = [f for f in faces if BRep_Tool.IsClosed_s(edge, f)]
+        seam = bool(seam_faces)
+        sides = [_FaceSide(edge, f) for f in faces]
+        # A seam face is on both sides of its seam: one pcurve for each orientation of the edge.
+        flipped = TopoDS.Edge_s(edge.Reversed())
+        sides += [_FaceSide(flipped, f) for f in seam_faces]
+        if not sides:
+            sharp = False
+        elif len(sides) == 1:
+            sharp = True
+        else:
+            sharp = _max_dihedral(sides, BRepAdaptor_Curve(edge)) > sharp_angle_deg
+        out.append((sharp, seam))
+    return out
+
+
+def triangulate(shape, linear_deflection: float, angular_deflection: float):
+    """Triangle mesh of all faces: vertices (V, 3), faces (F, 3) int64, vertex normals (V, 3).
+
+    ``linear_deflection`` in CAD units, ``angular_deflection`` in radians. Each B-rep face keeps
+    its own vertices (so creases stay sharp when shaded); triangle winding and normals are flipped
+    for reversed faces so that both point out of the solid.
+    """
+    BRepMesh_IncrementalMesh(shape, linear_deflection, False, angular_deflection, False)
+    fmap = TopTools_IndexedMapOfShape()
+    TopExp.MapShapes_s(shape, TopAbs_FACE, fmap)
+    verts, tris, norms = [], [], []
+    offset = 0
+    for i in range(1, fmap.Extent() + 1):
+        face = TopoDS.Face_s(fmap.FindKey(i))
+        loc = TopLoc_Location()
+        tri = BRep_Tool.Triangulation_s(face, loc)
+        if tri is None or tri.NbTriangles() == 0:
+            continue
+        BRepLib_ToolTriangulatedShape.ComputeNormals_s(face, tri)
+        trsf = loc.Transformation()
+        n = tri.NbNodes()
+        v = np.empty((n, 3))
+        vn = np.empty((n, 3))
+        for k in range(1, n + 1):
+            v[k - 1] = _xyz(tri.Node(k).Transformed(trsf))
+            vn[k - 1] = _xyz(tri.Normal(k).Transformed(trsf))
+        f = np.empty((tri.NbTriangles(), 3), dtype=np.int64)
+        for k in range(1, tri.NbTriangles() + 1):
+            f[k - 1] = tri.Triangle(k).Get()
+        f -= 1
+        flip = (face.Orientation() == TopAbs_REVERSED) != trsf.IsNegative()
+        if flip:
+            f = f[:, ::-1]
+        if face.Orientation() == TopAbs_REVERSED:
+            vn = -vn
+        verts.append(v)
+        norms.append(vn)
+        tris.append(f + offset)
+        offset += n
+    if not tris:
+        raise CadError("triangulation produced no triangles")
+    return np.concatenate(verts), np.ascontiguousarray(np.concatenate(tris)), np.concatenate(norms)

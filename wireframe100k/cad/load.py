@@ -1,0 +1,199 @@
+"""``load_model``: one ``ModelSpec`` -> its curves (``CurvesDocument``) and mesh, world frame.
+
+Steps and their ``timings`` keys (seconds): ``generate`` (procedural parts: build + write STEP),
+``read`` (parse the STEP / features / mesh file), ``curves`` (edges -> primitives, flags,
+normalisation), ``mesh`` (triangulation), ``total``.
+
+Tolerances in CAD units follow from the model's size: the largest side ``D`` of the CAD-frame
+bounding box becomes ``object_size``, so a recipe fraction ``f`` of the object size is ``f * D``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import tempfile
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+import trimesh
+
+from ..curves import CurvesDocument, curves_bbox
+from ..errors import CadError
+from ..recipe import CadConfig
+from . import abc
+from .mesh import read_mesh
+from .normalize import Normalization
+from .spec import ModelSpec
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class CadModel:
+    """A model ready to render: ``curves`` and ``mesh`` in the world frame (metres)."""
+
+    model_id: str
+    curves: CurvesDocument
+    mesh: trimesh.Trimesh
+    timings: dict[str, float] = field(default_factory=dict)
+
+
+def sha256_file(path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _side(bbox: np.ndarray) -> float:
+    return float((bbox[1] - bbox[0]).max())
+
+
+class _Clock:
+    def __init__(self):
+        self.start = self.last = time.perf_counter()
+        self.timings: dict[str, float] = {}
+
+    def lap(self, name: str) -> None:
+        now = time.perf_counter()
+        self.timings[name] = self.timings.get(name, 0.0) + now - self.last
+        self.last = now
+
+    def done(self) -> dict[str, float]:
+        self.timings["total"] = time.perf_counter() - self.start
+        return self.timings
+
+
+def _abc_sharp(spec: ModelSpec, shape, edges, cad: CadConfig, brep) -> Optional[list[bool]]:
+    """ABC's sharp flag per edge when the features file is beside the STEP and agrees with it.
+
+    Agreement: one features entry per map edge, with the same curve type at every id. In
+    ``auto`` mode a disagreement falls back to geometric flags (logged); in ``abc`` mode it is
+    an error.
+    """
+    if cad.sharp_source == "geometry":
+        return None
+    if spec.features_path is None:
+        if cad.sharp_source == "abc":
+            raise CadError("cad.sharp_source is 'abc' but no ABC features file is beside the STEP",
+                           path=spec.step_path)
+        return None
+    raw = abc.read_features(spec.features_path)
+    problem = None
+    if len(raw) != brep.edge_map_size(shape):
+        problem = f"{len(raw)} features curves for {brep.edge_map_size(shape)} edges in the STEP"
+    else:
+        for i, edge in edges:
+            ours, theirs = brep.curve_kind(edge), abc.abc_kind(raw[i])
+            if (theirs or "other") != ours and not (theirs is None and ours in ("bspline", "bezier", "other")):
+                problem = f"curve {i} is a {ours} in the STEP but {raw[i].get('type')!r} in the features"
+                break
+    if problem:
+        if cad.sharp_source == "abc":
+            raise CadError(f"features do not match the STEP: {problem}", path=spec.features_path)
+        log.warning("%s: features do not match the STEP (%s); using geometric sharp flags",
+                    spec.features_path, problem)
+        return None
+    sharp = abc.abc_sharp(raw, spec.features_path)
+    return [sharp[i] for i, _ in edges]
+
+
+def _load_step(spec: ModelSpec, step_path: Path, cad: CadConfig, clock: _Clock, source: dict) -> CadModel:
+    from . import brep
+
+    shape = brep.read_step(step_path)
+    clock.lap("read")
+    box = brep.bbox(shape)
+    norm = Normalization.from_bbox(box, cad.object_size)
+    side = _side(box)
+    edges = brep.unique_edges(shape)
+    curves = [brep.edge_curve(i, e, cad.bezier_tolerance * side) for i, e in edges]
+    flags = brep.edge_flags(shape, edges, cad.sharp_angle_deg)
+    sharp = _abc_sharp(spec, shape, edges, cad, brep)
+    sharp_source = "geometry"
+    if sharp is not None:
+        sharp_source = "abc_features"
+        flags = [(s, seam) for s, (_, seam) in zip(sharp, flags)]
+        source = {**source, "features_file": spec.features_path.name,
+                  "features_sha256": sha256_file(spec.features_path)}
+    world = [replace(c.transformed(norm.scale, None, norm.t), sharp=s, seam=seam)
+             for c, (s, seam) in zip(curves, flags)]
+    doc = CurvesDocument(model_id=spec.model_id, curves=world, source=source,
+                         normalization=norm.to_dict(), sharp_source=sharp_source)
+    clock.lap("curves")
+    v, f, n = brep.triangulate(shape, cad.mesh_linear_deflection * side, cad.mesh_angular_deflection)
+    mesh = trimesh.Trimesh(vertices=norm.apply(v), faces=f, vertex_normals=n, process=False)
+    clock.lap("mesh")
+    return CadModel(model_id=spec.model_id, curves=doc, mesh=mesh, timings=clock.done())
+
+
+def _load_features(spec: ModelSpec, cad: CadConfig, clock: _Clock) -> CadModel:
+    if spec.features_path is None or spec.mesh_path is None:
+        raise CadError(f"model {spec.model_id}: an abc_features model needs a features file and a mesh")
+    raw = abc.read_features(spec.features_path)
+    mesh_cad = read_mesh(spec.mesh_path)
+    clock.lap("read")
+    mesh_box = np.stack([mesh_cad.vertices.min(axis=0), mesh_cad.vertices.max(axis=0)])
+    # An OBJ keeps ABC's vertex order, which ``vert_indices`` refer to; an STL does not.
+    vertices = mesh_cad.vertices if spec.mesh_path.suffix.lower() == ".obj" else None
+    curves = abc.features_curves(raw, cad.bezier_tolerance * _side(mesh_box), spec.features_path, vertices)
+    # Mesh vertices can miss a curved surface's extreme points; the exact curves do not.
+    box = mesh_box if not curves else np.stack([np.minimum(mesh_box[0], curves_bbox(curves)[0]),
+                                                np.maximum(mesh_box[1], curves_bbox(curves)[1])])
+    norm = Normalization.from_bbox(box, cad.object_size)
+    world = [c.transformed(norm.scale, None, norm.t) for c in curves]
+    source = {"kind": "abc_features", "file": spec.features_path.name,
+              "sha256": sha256_file(spec.features_path), "mesh_file": spec.mesh_path.name,
+              "mesh_sha256": sha256_file(spec.mesh_path)}
+    doc = CurvesDocument(model_id=spec.model_id, curves=world, source=source,
+                         normalization=norm.to_dict(), sharp_source="abc_features")
+    clock.lap("curves")
+    mesh = trimesh.Trimesh(vertices=norm.apply(mesh_cad.vertices), faces=np.asarray(mesh_cad.faces),
+                           process=False)
+    clock.lap("mesh")
+    return CadModel(model_id=spec.model_id, curves=doc, mesh=mesh, timings=clock.done())
+
+
+def load_model(spec: ModelSpec, cad: CadConfig, workdir: Path | None = None) -> CadModel:
+    """Read (or generate) one model; ``CadError`` for missing, empty, corrupt or surface-less input.
+
+    ``workdir`` keeps a procedural part's STEP file (``<model id>.step``); without it the file
+    goes to a temporary folder that is removed afterwards.
+    """
+    # OCP (and cadquery for procedural parts) is imported only when needed, and before the clock
+    # starts: timings measure the work, not a once-per-process import.
+    if spec.kind in ("step", "procedural"):
+        from . import brep  # noqa: F401
+    if spec.kind == "procedural":
+        from . import procedural
+    clock = _Clock()
+    if spec.kind == "step":
+        if spec.step_path is None:
+            raise CadError(f"model {spec.model_id}: no STEP file")
+        source = {"kind": "step", "file": Path(spec.step_path).name}
+        path = Path(spec.step_path)
+        if path.is_dir():
+            raise CadError("model folder has no STEP file (*_step_*.step) and no features + mesh", path=path)
+        if path.is_file():
+            source["sha256"] = sha256_file(path)
+        return _load_step(spec, path, cad, clock, source)
+    if spec.kind == "abc_features":
+        return _load_features(spec, cad, clock)
+    if spec.kind == "procedural":
+        if spec.seed is None or spec.seed < 0:
+            raise CadError(f"model {spec.model_id}: a procedural model needs a seed >= 0")
+        with tempfile.TemporaryDirectory(prefix="wf100k-proc-") as tmp:
+            folder = Path(workdir) if workdir is not None else Path(tmp)
+            folder.mkdir(parents=True, exist_ok=True)
+            path = folder / f"{spec.model_id}.step"
+            family = procedural.generate_step(spec.seed, path)
+            clock.lap("generate")
+            source = {"kind": "procedural", "file": path.name, "sha256": sha256_file(path),
+                      "seed": spec.seed, "family": family, "generator_version": procedural.GENERATOR_VERSION}
+            return _load_step(spec, path, cad, clock, source)
+    raise CadError(f"model {spec.model_id}: unknown model kind {spec.kind!r}")
