@@ -172,6 +172,17 @@ class MaskConfig(_Section):
     depth_tolerance_px: float = Field(
         default=1.0, ge=0, description="visibility: depth slack of z * this / f (pixel footprints), "
         "for concave creases, where the rendered depth near the curve is nearer than the curve")
+    qa_depth_jump: float = Field(default=0.02, gt=0, description="label QA: a depth discontinuity is a "
+                                 "jump between neighbouring pixels above this fraction of the depth")
+    qa_crease_deg: float = Field(default=20.0, gt=0, lt=180, description="label QA: a crease is a turn of "
+                                 "the back-projected pixel polyline above this, degrees (above the "
+                                 "mesh's angular deflection)")
+    qa_min_discontinuity_share: float = Field(default=0.95, ge=0, le=1, description="label QA fails below "
+                                              "this share of mask pixels near a depth/normal discontinuity")
+    qa_max_undrawn_share: float = Field(default=0.02, ge=0, le=1, description="label QA fails above this "
+                                        "share of visible sharp-curve length without mask pixels")
+    qa_max_reprojection: float = Field(default=0.005, gt=0, description="label QA fails above this median "
+                                       "distance of lifted mask pixels to their curve, fraction of object size")
 
 
 class ShardConfig(_Section):

@@ -1,6 +1,8 @@
-"""Synthetic scenes with known answers for the raster tests: meshes built here (boxes, a plate with a
-through hole, a cylinder), their exact curves, and ground-truth visibility by ray casting against
-the triangles in world space (Moller-Trumbore), independent of the z-buffer and its depth test."""
+"""Synthetic scenes with known answers, for the raster tests and benchmarks: meshes built here
+(boxes, a plate with a through hole, a cylinder, a step), their exact curves, ground-truth
+visibility by ray casting against the triangles in world space (Moller-Trumbore, independent of
+the z-buffer and its depth test), and model folders "rendered" with the z-buffer (depth, a shaded
+RGB, fg, cameras) in the layout of DATASET.md section 3, ready for the masks stage."""
 
 from __future__ import annotations
 
@@ -9,9 +11,10 @@ import math
 import numpy as np
 import trimesh
 
-from wireframe100k import cameras
-from wireframe100k.cameras import Camera
-from wireframe100k.curves import Ellipse, Line
+from .. import cameras, layout
+from ..cameras import Camera
+from ..curves import CurvesDocument, Ellipse, Line
+from .zbuffer import rasterize
 
 
 def camera(eye, target, width=256, height=256, fov_deg=40.0) -> Camera:
@@ -145,3 +148,41 @@ def step_block():
 
 
 CONCAVE_IDS = (100, 101, 104, 105)
+
+
+def orbit_cameras(n: int, target, distance: float = 2.2, width: int = 256, height: int = 256,
+                  elevations=(30.0, 55.0)) -> list[Camera]:
+    """``n`` cameras on a ring around ``target``, elevations alternating between ``elevations``."""
+    out = []
+    for i in range(n):
+        az = 2 * math.pi * (i + 0.37) / n
+        el = math.radians(elevations[i % len(elevations)])
+        eye = np.asarray(target, float) + distance * np.array(
+            [math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
+        out.append(camera(eye, target, width, height))
+    return out
+
+
+def write_model_folder(model_dir, model_id: str, mesh: trimesh.Trimesh, curves, cams) -> CurvesDocument:
+    """Write a model folder as the renderer would, with the z-buffer as renderer: ``curves.json``,
+    ``scene.json``, ``mesh.ply`` and per view ``rgb.png`` (Lambert shading of the face normals),
+    ``depth.exr``, ``fg.png``, ``view.json`` (no masks yet: that is the masks stage)."""
+    from pathlib import Path
+
+    d = Path(model_dir)
+    d.mkdir(parents=True, exist_ok=True)
+    doc = CurvesDocument(model_id=model_id, curves=list(curves), source={"kind": "synthetic"})
+    doc.save(d / layout.CURVES_FILE)
+    layout.write_json(d / layout.SCENE_FILE, {"synthetic": True, "cameras": [c.to_dict() for c in cams]})
+    (d / layout.MESH_FILE).write_bytes(mesh.export(file_type="ply"))
+    light = np.array([0.4, -0.5, 0.77])
+    for i, cam in enumerate(cams):
+        depth, fid = rasterize(mesh.vertices, mesh.faces, cam.K, cam.w2c, cam.width, cam.height)
+        shade = np.abs(mesh.face_normals[np.maximum(fid, 0)] @ light)
+        rgb = np.where((fid >= 0)[..., None], (60 + 170 * shade)[..., None] * np.array([0.9, 0.85, 0.8]),
+                       np.array([40.0, 45.0, 55.0]))
+        layout.write_rgb(d / layout.view_name(i, "rgb.png"), rgb.astype(np.uint8))
+        layout.write_depth(d / layout.view_name(i, "depth.exr"), depth)
+        layout.write_fg(d / layout.view_name(i, "fg.png"), fid >= 0)
+        layout.write_json(d / layout.view_name(i, "view.json"), cam.to_dict())
+    return doc

@@ -1,0 +1,292 @@
+"""Label QA of curve masks: figures per view, per model and per split.
+
+- ``discontinuity_share``: the share of mask pixels within width/2 + 1 px of a discontinuity of the
+  rendered depth or of the surface seen (a crease): curves are where surfaces break, so a mask
+  pixel far from any break is a misplaced label (wrong camera, shifted depth, stale masks).
+- ``undrawn_share``: the share of sharp-curve length that the visibility test calls visible but
+  whose nearest pixel is not in that curve's mask (curves dropped by ``min_visible_px``, stale or
+  foreign masks).
+- ``reprojection_error``: mask pixels lifted through the depth map, distance to their own curve.
+- single-view curves: curves visible in exactly one view, which cannot be associated across views.
+
+Discontinuities (``discontinuity_map``) are found on the depth map alone, so the check works on
+shards as well as on model folders: a depth jump between neighbours larger than ``qa_depth_jump``
+times the depth (or object against background), or a crease, where the 3D polyline of back-
+projected pixels along a row, column or diagonal turns by more than ``qa_crease_deg``. (Along one
+image row, the points of a plane lie on a 3D line, whatever the perspective, so the turn is 0 on
+planes and the dihedral's projection at a crease; tessellated curved surfaces turn by at most the
+mesh's angular deflection, 0.2 rad = 11.5 deg by default, below the 20 deg default.)
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Iterable
+
+import cv2
+import numpy as np
+
+from .. import layout
+from ..cameras import Camera, pixels_to_world
+from ..errors import MaskError
+from ..recipe import MaskConfig
+from .masks import PreparedCurves, VisibilityTest, prepare_curves
+
+_WORST = 5  # views (and models) listed as the worst in reports
+
+
+# --- per-view figures -------------------------------------------------------------------------
+
+def camera_points(depth: np.ndarray, K: np.ndarray) -> np.ndarray:
+    """Camera-frame points (H, W, 3) of a depth map; NaN where depth is 0."""
+    H, W = depth.shape
+    Kinv = np.linalg.inv(np.asarray(K, dtype=np.float64))
+    ys, xs = np.mgrid[0:H, 0:W]
+    rays = np.stack([xs, ys, np.ones_like(xs)], axis=-1) @ Kinv.T
+    d = np.where(depth > 0, depth, np.nan).astype(np.float64)
+    return rays * d[..., None]
+
+
+def discontinuity_map(depth, camera: Camera, depth_jump: float = 0.02, crease_deg: float = 20.0) -> np.ndarray:
+    """(H, W) bool: pixels next to a depth discontinuity or on a crease (module docstring)."""
+    depth = np.asarray(depth, dtype=np.float64)
+    H, W = depth.shape
+    P = camera_points(depth, camera.K)
+    hit = depth > 0
+    out = np.zeros((H, W), dtype=bool)
+    cos_thr = math.cos(math.radians(crease_deg))
+    # (dy, dx) steps: row, column, both diagonals
+    for dy, dx in ((0, 1), (1, 0), (1, 1), (1, -1)):
+        def shift(a, k):  # a[y + k*dy, x + k*dx] over the interior region
+            y0, y1 = 1 + k * dy, H - 1 + k * dy
+            x0, x1 = 1 + k * dx, W - 1 + k * dx
+            return a[y0:y1, x0:x1]
+        c, n = shift(depth, 0), shift(depth, 1)
+        hc, hn = shift(hit, 0), shift(hit, 1)
+        # depth jump (or object against background) between this pixel and the next: mark both
+        with np.errstate(invalid="ignore"):
+            jump = (hc != hn) | (hc & hn & (np.abs(n - c) > depth_jump * np.minimum(n, c)))
+        out[1:H - 1, 1:W - 1] |= jump
+        out[1 + dy:H - 1 + dy, 1 + dx:W - 1 + dx] |= jump
+        # crease: the back-projected polyline turns at this pixel
+        f = shift(P, 1) - shift(P, 0)
+        b = shift(P, 0) - shift(P, -1)
+        with np.errstate(invalid="ignore"):
+            cosang = (f * b).sum(-1) / (np.linalg.norm(f, axis=-1) * np.linalg.norm(b, axis=-1))
+        turn = (cosang < cos_thr) & np.isfinite(cosang)
+        out[1:H - 1, 1:W - 1] |= turn
+    return out
+
+
+def discontinuity_share(yx: np.ndarray, disc: np.ndarray, width_px: float) -> tuple[float, int]:
+    """(share of the pixels ``yx`` (N, 2) within width_px / 2 + 1 px of ``disc``, N)."""
+    if len(yx) == 0:
+        return 1.0, 0
+    dist = cv2.distanceTransform(np.where(disc, 0, 255).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    near = dist[yx[:, 0].astype(np.int64), yx[:, 1].astype(np.int64)] <= width_px / 2 + 1
+    return float(near.mean()), int(len(yx))
+
+
+def reprojection_error(yx: np.ndarray, ids: np.ndarray, depth, camera: Camera, curves,
+                       spacing: float | None = None) -> dict:
+    """Mask pixels lifted through ``depth`` to world points, and their distance to their curve.
+
+    ``yx`` (N, 2), ``ids`` (N,) curve pixels; ``curves`` a ``CurvesDocument``, sequence of curves or
+    ``PreparedCurves``; ``spacing`` (m) of the dense curve samples distances are measured to
+    (default 1e-4 of the curves' bounding-box size, so the sampling error is below 5e-5 of it).
+    Returns ``pixels`` (lifted), ``no_depth`` (pixels on background), ``median``, ``p90`` (m), and
+    ``median_rel`` (``median`` / size of the curves' bounding box); NaN figures when nothing lifts.
+    """
+    from scipy.spatial import cKDTree
+
+    pc = prepare_curves(curves)
+    depth = np.asarray(depth)
+    yx = np.asarray(yx).astype(np.int64).reshape(-1, 2)
+    ids = np.asarray(ids).astype(np.int64).reshape(-1)
+    size = float((pc.bbox[:, 1].max(axis=0) - pc.bbox[:, 0].min(axis=0)).max()) if len(pc) else 1.0
+    spacing = 1e-4 * size if spacing is None else spacing
+    z = depth[yx[:, 0], yx[:, 1]] if len(yx) else np.zeros(0)
+    on = z > 0
+    err = np.full(len(yx), np.nan)
+    known = {int(i): k for k, i in enumerate(pc.ids)}
+    for cid in np.unique(ids[on]):
+        if int(cid) not in known:
+            raise MaskError(f"mask pixels of curve id {int(cid)}, which is not among the curves")
+        sel = np.nonzero(on & (ids == cid))[0]
+        k = known[int(cid)]
+        pts, _ = pc.sample(np.array([k]), np.array([spacing]))
+        world = pixels_to_world(yx[sel][:, ::-1], z[sel], camera.K, camera.w2c)
+        err[sel] = cKDTree(pts).query(world)[0]
+    e = err[on]
+    med = float(np.median(e)) if len(e) else float("nan")
+    return {"pixels": int(on.sum()), "no_depth": int((~on).sum()), "median": med,
+            "p90": float(np.percentile(e, 90)) if len(e) else float("nan"), "median_rel": med / size}
+
+
+def undrawn_length(prepared: PreparedCurves, camera: Camera, depth, yx, ids, cfg: MaskConfig,
+                   where: str = "depth") -> tuple[float, float]:
+    """(visible sharp-curve length whose nearest pixel is not in the curve's mask, visible
+    sharp-curve length), metres, by the same sampling and visibility test as ``curve_masks``."""
+    test = VisibilityTest(camera, depth, cfg, where)
+    sel = prepared.subset("sharp")
+    if len(sel) == 0:
+        return 0.0, 0.0
+    spacing = test.sample_spacing(prepared.bbox[sel])
+    pts, owner = prepared.sample(sel, spacing)
+    uv, z, inside = test.project(pts)
+    vis = test.visible(uv, z, inside)
+    W, H = test.W, test.H
+    rank = np.searchsorted(prepared.ids[sel], np.asarray(ids).astype(np.int64))
+    ok = (rank < len(sel))
+    ok[ok] = prepared.ids[sel][rank[ok]] == np.asarray(ids)[ok]
+    yx = np.asarray(yx).astype(np.int64)
+    drawn_keys = np.unique(rank[ok] * (H * W) + yx[ok, 0] * W + yx[ok, 1])
+    x = np.clip(np.rint(uv[vis, 0]).astype(np.int64), 0, W - 1)
+    y = np.clip(np.rint(uv[vis, 1]).astype(np.int64), 0, H - 1)
+    keys = owner[vis] * (H * W) + y * W + x
+    pos = np.searchsorted(drawn_keys, keys)
+    drawn = (pos < len(drawn_keys)) & (drawn_keys[np.minimum(pos, len(drawn_keys) - 1)] == keys)
+    # each sample stands for one spacing of its curve's length
+    step = spacing[owner[vis]]
+    return float(step[~drawn].sum()), float(step.sum())
+
+
+def qa_view(prepared: PreparedCurves, camera: Camera, depth, yx, ids, cfg: MaskConfig,
+            where: str = "depth") -> dict:
+    """QA figures of one view (JSON-able): ``pixels``, ``curves``, ``discontinuity_share``,
+    ``undrawn_m``, ``visible_m``, ``undrawn_share``, ``reprojection_median_rel``."""
+    depth = np.asarray(depth, dtype=np.float32)
+    disc = discontinuity_map(depth, camera, cfg.qa_depth_jump, cfg.qa_crease_deg)
+    share, n = discontinuity_share(yx, disc, cfg.width_px)
+    undrawn, visible = undrawn_length(prepared, camera, depth, yx, ids, cfg, where)
+    rep = reprojection_error(yx, ids, depth, camera, prepared)
+    return {"pixels": n, "curves": int(len(np.unique(ids))), "discontinuity_share": share,
+            "undrawn_m": undrawn, "visible_m": visible,
+            "undrawn_share": undrawn / visible if visible > 0 else 0.0,
+            "reprojection_median_rel": rep["median_rel"]}
+
+
+# --- per model ---------------------------------------------------------------------------------
+
+def _model_views(source):
+    """(model_id, curves document, iterator of (index, camera, depth, yx, ids, visible))."""
+    if isinstance(source, (str, Path)):
+        from .files import load_curves, load_view
+
+        d = Path(source)
+        doc = load_curves(d)
+
+        def views():
+            for i in layout.view_indices(d):
+                meta, camera, depth = load_view(d, i)
+                npz = d / layout.view_name(i, "curves.npz")
+                try:
+                    yx, ids = layout.read_curve_pixels(npz)
+                except layout.LayoutError as e:
+                    raise MaskError(str(e).removeprefix(f"{npz}: "), path=npz) from None
+                visible = {int(k): int(v) for k, v in meta.get("visible", {}).items()}
+                yield i, camera, depth, yx, ids, visible
+        return doc.model_id, doc, views()
+    # a decoded model (``wireframe100k.data.ModelData``)
+    return source.model_id, source.curves, ((v.index, v.camera, v.depth, v.yx, v.ids, v.visible)
+                                            for v in source.views)
+
+
+def qa_model(source, cfg: MaskConfig | None = None) -> dict:
+    """QA figures of one model: a model folder (path) or a decoded ``ModelData``. JSON-able:
+    ``model_id``, ``views``, ``pixels``, ``discontinuity_share`` (pixel-weighted), ``undrawn_share``
+    (length-weighted), ``reprojection_median_rel`` (median of the views'), ``single_view_curves``
+    (ids seen in exactly one view), ``curves_seen``, ``per_view`` (``qa_view`` figures + ``index``),
+    ``worst_views`` (lowest discontinuity share first)."""
+    cfg = MaskConfig() if cfg is None else cfg
+    model_id, doc, views = _model_views(source)
+    prepared = prepare_curves(doc)
+    per_view, seen = [], {}
+    for i, camera, depth, yx, ids, visible in views:
+        q = qa_view(prepared, camera, depth, yx, ids, cfg, where=f"{model_id} view {i}")
+        per_view.append({"index": int(i), **q})
+        for cid in np.unique(ids):
+            seen[int(cid)] = seen.get(int(cid), 0) + 1
+    px = sum(v["pixels"] for v in per_view)
+    vis_m = sum(v["visible_m"] for v in per_view)
+    reps = [v["reprojection_median_rel"] for v in per_view if np.isfinite(v["reprojection_median_rel"])]
+    worst = sorted(per_view, key=lambda v: (v["discontinuity_share"], -v["undrawn_share"]))[:_WORST]
+    return {
+        "model_id": model_id, "views": len(per_view), "pixels": int(px),
+        "discontinuity_share": (sum(v["discontinuity_share"] * v["pixels"] for v in per_view) / px
+                                if px else 1.0),
+        "undrawn_share": sum(v["undrawn_m"] for v in per_view) / vis_m if vis_m > 0 else 0.0,
+        "reprojection_median_rel": float(np.median(reps)) if reps else float("nan"),
+        "single_view_curves": sorted(c for c, n in seen.items() if n == 1),
+        "curves_seen": len(seen),
+        "per_view": per_view,
+        "worst_views": [{"index": v["index"], "discontinuity_share": v["discontinuity_share"],
+                         "undrawn_share": v["undrawn_share"]} for v in worst],
+    }
+
+
+# --- per split ---------------------------------------------------------------------------------
+
+def summarize(models: Iterable[dict], cfg: MaskConfig | None = None) -> dict:
+    """Split figures from ``qa_model`` dicts, and ``problems``: one line per threshold of ``cfg``
+    (``qa_min_discontinuity_share``, ``qa_max_undrawn_share``, ``qa_max_reprojection``) that the
+    split's aggregate fails. Aggregates: pixel-weighted discontinuity share, length-weighted
+    undrawn share (from the views' metres), median of the models' reprojection medians."""
+    cfg = MaskConfig() if cfg is None else cfg
+    models = list(models)
+    px = sum(m["pixels"] for m in models)
+    vis = sum(v["visible_m"] for m in models for v in m["per_view"])
+    undrawn = sum(v["undrawn_m"] for m in models for v in m["per_view"])
+    reps = [m["reprojection_median_rel"] for m in models if np.isfinite(m["reprojection_median_rel"])]
+    views = [{"model_id": m["model_id"], "index": v["index"], "discontinuity_share": v["discontinuity_share"],
+              "undrawn_share": v["undrawn_share"], "pixels": v["pixels"]}
+             for m in models for v in m["per_view"]]
+    out = {
+        "models": len(models), "views": len(views), "pixels": int(px),
+        "discontinuity_share": (sum(m["discontinuity_share"] * m["pixels"] for m in models) / px
+                                if px else 1.0),
+        "undrawn_share": undrawn / vis if vis > 0 else 0.0,
+        "reprojection_median_rel": float(np.median(reps)) if reps else float("nan"),
+        "single_view_curves": sum(len(m["single_view_curves"]) for m in models),
+        "curves_seen": sum(m["curves_seen"] for m in models),
+        "worst_views": sorted(views, key=lambda v: (v["discontinuity_share"], -v["undrawn_share"]))[:_WORST],
+        "thresholds": {"min_discontinuity_share": cfg.qa_min_discontinuity_share,
+                       "max_undrawn_share": cfg.qa_max_undrawn_share,
+                       "max_reprojection": cfg.qa_max_reprojection},
+    }
+    problems = []
+    if models and out["discontinuity_share"] < cfg.qa_min_discontinuity_share:
+        problems.append(f"discontinuity share {out['discontinuity_share']:.3f} < "
+                        f"{cfg.qa_min_discontinuity_share} (mask pixels away from depth/normal edges)")
+    if out["undrawn_share"] > cfg.qa_max_undrawn_share:
+        problems.append(f"undrawn share {out['undrawn_share']:.4f} > {cfg.qa_max_undrawn_share} "
+                        "(visible sharp-curve length without mask pixels)")
+    if reps and out["reprojection_median_rel"] > cfg.qa_max_reprojection:
+        problems.append(f"reprojection median {out['reprojection_median_rel']:.4f} > "
+                        f"{cfg.qa_max_reprojection} of object size (mask pixels lifted off their curves)")
+    out["problems"] = problems
+    return out
+
+
+def format_summary(summary: dict) -> str:
+    """A short text table of a ``summarize`` result."""
+    s = summary
+    lines = [f"label QA: {s['models']} model(s), {s['views']} view(s), {s['pixels']} mask pixels",
+             f"  {'figure':<34}{'value':>10}  threshold",
+             f"  {'near depth/normal discontinuity':<34}{s['discontinuity_share']:>10.4f}  "
+             f">= {s['thresholds']['min_discontinuity_share']}",
+             f"  {'visible sharp length undrawn':<34}{s['undrawn_share']:>10.4f}  "
+             f"<= {s['thresholds']['max_undrawn_share']}",
+             f"  {'reprojection median / size':<34}{s['reprojection_median_rel']:>10.5f}  "
+             f"<= {s['thresholds']['max_reprojection']}",
+             f"  {'curves seen in exactly one view':<34}{s['single_view_curves']:>10d}  "
+             f"(of {s['curves_seen']} model-curves seen)"]
+    if s["worst_views"]:
+        lines.append("  worst views (model, view: discontinuity share, undrawn share):")
+        for v in s["worst_views"]:
+            lines.append(f"    {v['model_id']} v{v['index']:03d}: {v['discontinuity_share']:.3f}, "
+                         f"{v['undrawn_share']:.3f}")
+    for p in s["problems"]:
+        lines.append(f"  FAIL {p}")
+    return "\n".join(lines)
