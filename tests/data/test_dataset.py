@@ -190,18 +190,19 @@ def test_each_model_once_per_epoch_over_two_ranks_and_two_workers(built):
 
 def test_deterministic_given_seed_and_epoch_whatever_the_workers(built):
     def run(seed, workers, epoch=0):
-        ds = Wireframe100K(built["split"], views=(2, 4), seed=seed, masks="sparse", size=(24, 32),
-                           augment=Augment())
+        ds = Wireframe100K(built["split"], views=(2, 4), seed=seed, size=(24, 32), augment=Augment())
         ds.set_epoch(epoch)
         dl = torch.utils.data.DataLoader(ds, batch_size=None, num_workers=workers)
-        return {s["model_id"]: (s["view_ids"].tolist(), s["K"], s["images"].sum().item()) for s in dl}
+        return {s["model_id"]: s for s in dl}
 
-    a, b, c = run(5, 0), run(5, 2), run(6, 0)
+    a, b, c = run(5, 0), run(5, 2), run(6, 0)  # b: made in worker processes, in shared memory
     assert a.keys() == b.keys() == set(built["ids"])
     for mid in a:
-        assert a[mid][0] == b[mid][0] and torch.equal(a[mid][1], b[mid][1]) and a[mid][2] == b[mid][2]
-        assert 2 <= len(a[mid][0]) <= 4
-    assert any(a[m][0] != c[m][0] for m in a)
+        assert a[mid].keys() == b[mid].keys()
+        for k in a[mid]:
+            assert k == "model_id" or torch.equal(a[mid][k], b[mid][k]), (mid, k)
+        assert 2 <= len(a[mid]["view_ids"]) <= 4
+    assert any(a[m]["view_ids"].tolist() != c[m]["view_ids"].tolist() for m in a)
     order = [s["model_id"] for s in Wireframe100K(built["split"], seed=5, masks="sparse")]
     assert order == [s["model_id"] for s in Wireframe100K(built["split"], seed=5, masks="sparse")]
     assert order != built["ids"]
@@ -251,7 +252,7 @@ def test_corrupt_member_raises_naming_shard_and_member(built, damaged):
     with pytest.raises(DataError, match=rf"shard-000001.tar: member {built['ids'][3]}.curves.json"):
         list(Wireframe100K(damaged, views=2, shuffle=False, masks="sparse"))
     ds = Wireframe100K([str(damaged / "shard-000003.tar")], views=2, masks="sparse")
-    with pytest.raises(DataError, match=rf"shard-000003.tar: truncated .* after member {built['ids'][7]}.v002.rgb.png"):
+    with pytest.raises(DataError, match=rf"shard-000003.tar: truncated .*member {built['ids'][7]}.v002.rgb.png"):
         list(ds)
 
 

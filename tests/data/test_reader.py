@@ -5,11 +5,13 @@ from __future__ import annotations
 import subprocess
 import sys
 
+import fsspec
 import numpy as np
 import pytest
 
 from wireframe100k import layout
 from wireframe100k.data import iter_models, list_model_ids, read_model
+from wireframe100k.data.reader import iter_shard_members
 from wireframe100k.errors import DataError
 
 
@@ -74,16 +76,51 @@ def test_reader_imports_without_torch():
     subprocess.run([sys.executable, "-c", code], check=True)
 
 
-def test_truncated_shard_names_shard_and_member(built, tmp_path):
+@pytest.fixture(params=["local", "memory"])
+def store(request, tmp_path):
+    """Where a test shard lives: a local file (read by seeking) or an fsspec memory:// URL
+    (streamed)."""
+    def put(name: str, data: bytes) -> str:
+        if request.param == "local":
+            (tmp_path / name).write_bytes(data)
+            return str(tmp_path / name)
+        url = f"memory://{tmp_path.name}/{name}"
+        with fsspec.open(url, "wb") as f:
+            f.write(data)
+        return url
+    return put
+
+
+def test_local_and_streamed_shards_read_the_same(built, store):
+    data = (built["split"] / "shard-000002.tar").read_bytes()
+    url = store("s.tar", data)
+    per = built["per_shard"]
+    ids = built["ids"][2 * per:3 * per]
+    assert list_model_ids(url) == ids
+    for m in iter_models(url):
+        assert_matches_folder(m, built["models"][m.model_id], built["docs"][m.model_id], built["n_views"])
+    picked = dict(iter_shard_members(url, select=lambda key, files: [f for f in files if f.startswith("v001.")]))
+    assert list(picked) == ids and all(sorted(f) == [f"v001.{x}" for x in sorted(layout.VIEW_SUFFIXES)]
+                                       for f in picked.values())
+
+
+def test_truncated_shard_names_shard_and_member(built, store):
     data = (built["split"] / "shard-000000.tar").read_bytes()
-    for cut in (len(data) // 2 + 100, 512 * 40 + 7, len(data) - 10240):
-        bad = tmp_path / "bad.tar"
-        bad.write_bytes(data[:cut])
+    first, second = built["ids"][:2]
+    at = data.index(f"{second}.v001.rgb.png".encode())
+    # cut in a member's data, in a header, on a header boundary, and in the end-of-archive blocks
+    for cut in (at + 512 + 100, at + 100, at, len(data) - 10240):
+        url = store("bad.tar", data[:cut])
         with pytest.raises(DataError) as e:
-            list(iter_models(bad))
+            list(iter_models(url))
         msg = str(e.value)
-        assert str(bad) in msg and "truncated" in msg
-        assert any(f"after member {m}." in msg or f"ends after member {m}." in msg for m in built["ids"][:2])
+        assert url in msg and "truncated" in msg and "member" in msg, msg
+        # the first model, before the damage, is still delivered
+        got = []
+        with pytest.raises(DataError):
+            for m in iter_models(url):
+                got.append(m.model_id)
+        assert got == [first], (cut, got)
 
 
 def test_corrupt_member_names_shard_and_member(built, tmp_path):

@@ -26,17 +26,19 @@ models read before the damage).
 from __future__ import annotations
 
 import itertools
+import math
 import random
 import warnings
 from typing import Iterator, Sequence
 
+import numpy as np
 import torch
 import webdataset as wds
 from torch.utils.data import IterableDataset, get_worker_info
 
 from ..errors import DataError
 from ..recipe import model_rng, model_seed
-from .reader import decode_model, iter_shard_members, member_views, shard_urls
+from .reader import decode_model, iter_shard_members, member_views, shard_urls, view_of
 from .samples import choose_views, make_sample
 from .transforms import Augment
 
@@ -114,34 +116,53 @@ class Wireframe100K(IterableDataset):
         warnings.warn(f"skipping: {err}", stacklevel=3)
 
     def _models(self, src):
-        """Shard URLs -> (url, model_id, {file: bytes} of the chosen views, chosen views)."""
+        """Shard URLs -> (url, model_id, {file: bytes} of the chosen views, chosen views, rng).
+
+        The views are chosen from the member names, so the other views are never read from a
+        local shard (and never decoded from any)."""
         for item in src:
             url = item["url"]
+            picked: dict[str, tuple] = {}
+
+            def select(key: str, names: list[str]) -> list[str]:
+                rng = model_rng(self.seed, key, f"data/epoch{self.epoch}")
+                try:
+                    chosen = choose_views(member_views(names), self.views, self.view_ids, rng)
+                except DataError as e:
+                    picked[key] = (DataError(f"model {key}: {e.message}", path=url),)
+                    return []
+                picked[key] = (chosen, rng)
+                keep = set(chosen)
+                return [n for n in names if view_of(n) is None or view_of(n) in keep]
+
             try:
-                for key, files in iter_shard_members(url):
-                    try:
-                        rng = model_rng(self.seed, key, f"data/epoch{self.epoch}")
-                        chosen = choose_views(member_views(files), self.views, self.view_ids, rng)
-                    except DataError as e:
-                        self._fail(DataError(f"model {key}: {e.message}", path=url))
+                for key, files in iter_shard_members(url, select=select):
+                    got = picked.pop(key)
+                    if len(got) == 1:
+                        self._fail(got[0])
                         continue
-                    keep = {f"v{i:03d}" for i in chosen}
-                    files = {f: b for f, b in files.items()
-                             if not (f[:1] == "v" and f[1:4].isdigit()) or f[:4] in keep}
-                    yield url, key, files, chosen, rng
+                    yield (url, key, files, *got)
             except DataError as e:
                 self._fail(e)
 
     def _samples(self, src):
         for url, key, files, chosen, rng in src:
+            tensors: dict = {}
+            in_worker = get_worker_info() is not None
+
+            def alloc(spec):
+                tensors.update(new_tensors({k: (shape, _torch_dtype(dt)) for k, (shape, dt) in spec.items()}))
+                return {k: t.numpy() for k, t in tensors.items()}
+
             try:
                 model = decode_model(key, files, views=chosen, where=url)
                 sample = make_sample(model, size=self.size, augment=self.augment, rng=rng,
-                                     n_curve_points=self.curve_points, masks=self.masks)
+                                     n_curve_points=self.curve_points, masks=self.masks,
+                                     **({"alloc": alloc, "zeroed": True} if in_worker else {}))
             except DataError as e:
                 self._fail(e if e.path else DataError(e.message, path=url))
                 continue
-            yield to_torch(sample)
+            yield {"model_id": key, **tensors} if in_worker else to_torch(sample)
 
     def pipeline(self) -> wds.DataPipeline:
         """The webdataset pipeline of the current epoch (what ``__iter__`` runs)."""
@@ -164,26 +185,35 @@ class Wireframe100K(IterableDataset):
         return iter(self.pipeline())
 
 
+def _torch_dtype(dtype) -> torch.dtype:
+    return torch.from_numpy(np.empty(0, dtype)).dtype
+
+
+def new_tensors(spec: dict[str, tuple[tuple[int, ...], torch.dtype]]) -> dict[str, torch.Tensor]:
+    """Zero-filled tensors ``{key: (shape, dtype)}``. Inside a DataLoader worker they are views
+    of one fresh shared-memory block, so handing them to the main process copies nothing and
+    costs one shared-memory segment instead of one per tensor."""
+    if get_worker_info() is None:
+        return {k: torch.zeros(shape, dtype=dt) for k, (shape, dt) in spec.items()}
+    offsets, total = {}, 0
+    for k, (shape, dt) in spec.items():
+        offsets[k] = total
+        nbytes = math.prod(shape) * dt.itemsize
+        total += -(-nbytes // 64) * 64  # 64-byte aligned, so every dtype's view is valid
+    # a new shared block is zero-filled by the kernel; share_memory_() would copy into one
+    storage = torch.UntypedStorage._new_shared(max(total, 64))
+    return {k: torch.empty(0, dtype=dt).set_(storage, offsets[k] // dt.itemsize, shape)
+            for k, (shape, dt) in spec.items()}
+
+
 def to_torch(s: dict) -> dict:
-    """Tensors of a numpy sample (``samples.make_sample``) in the layout of CONTRACTS.md."""
-    rgb = torch.from_numpy(s["rgb"])
-    out = {
-        "model_id": s["model_id"],
-        "view_ids": torch.from_numpy(s["view_ids"]),
-        "images": rgb.permute(0, 3, 1, 2).float().div_(255.0),
-        "depth": torch.from_numpy(s["depth"]).unsqueeze(1),
-        "fg": torch.from_numpy(s["fg"]).unsqueeze(1).float(),
-        "K": torch.from_numpy(s["K"]).float(),
-        "w2c": torch.from_numpy(s["w2c"]).float(),
-    }
-    for k in ("curve_ids", "curve_types", "curve_pixels", "curve_points", "curve_params", "curve_param_len"):
-        out[k] = torch.from_numpy(s[k])
-    if "curve_masks" in s:
-        out["curve_masks"] = torch.from_numpy(s["curve_masks"])
-    return out
+    """The numpy sample (``samples.make_sample``, already in the layout of CONTRACTS.md) as
+    tensors sharing its memory."""
+    return {k: v if k == "model_id" else torch.from_numpy(v) for k, v in s.items()}
 
 
 _PAD = {"view_ids": -1, "curve_ids": -1, "curve_types": -1}
+_PER_VIEW = ("view_ids", "images", "depth", "fg", "K", "w2c", "curve_masks")
 
 
 def collate(samples: list[dict]) -> dict:
@@ -204,34 +234,36 @@ def collate(samples: list[dict]) -> dict:
     B = len(samples)
     vmax = max(len(s["view_ids"]) for s in samples)
     qmax = max(len(s["curve_ids"]) for s in samples)
-    out = {"model_id": [s["model_id"] for s in samples],
-           "view_valid": torch.zeros(B, vmax, dtype=torch.bool),
-           "curve_valid": torch.zeros(B, qmax, dtype=torch.bool)}
+    spec = {"view_valid": ((B, vmax), torch.bool), "curve_valid": ((B, qmax), torch.bool),
+            "curve_pixels": ((sum(len(s["curve_pixels"]) for s in samples), 5), torch.int64)}
     for k, ref in samples[0].items():
         if k in ("model_id", "curve_pixels"):
             continue
-        per_view = k in ("view_ids", "images", "depth", "fg", "K", "w2c", "curve_masks")
         shape = list(ref.shape)
         if k == "curve_masks":
             shape[:2] = [vmax, qmax]
-        elif per_view:
+        elif k in _PER_VIEW:
             shape[0] = vmax
         else:
             shape[0] = qmax
             if k == "curve_params":
                 shape[1] = max(s[k].shape[1] for s in samples)
-        buf = torch.full([B, *shape], _PAD.get(k, 0), dtype=ref.dtype)
-        if k in ("K", "w2c"):
-            buf[:] = torch.eye(shape[-1], dtype=ref.dtype)
-        for b, s in enumerate(samples):
-            t = s[k]
-            buf[(b, *map(slice, t.shape))] = t
-        out[k] = buf
+        spec[k] = ((B, *shape), ref.dtype)
+    out = new_tensors(spec)
+    for k, fill in _PAD.items():
+        out[k].fill_(fill)
+    for k in ("K", "w2c"):
+        out[k][:] = torch.eye(out[k].shape[-1])
+    row = 0
     for b, s in enumerate(samples):
+        for k, t in s.items():
+            if k == "curve_pixels":
+                out[k][row:row + len(t), 0] = b
+                out[k][row:row + len(t), 1:] = t
+                row += len(t)
+            elif k != "model_id":
+                out[k][(b, *map(slice, t.shape))] = t
         out["view_valid"][b, :len(s["view_ids"])] = True
         out["curve_valid"][b, :len(s["curve_ids"])] = True
-    out["curve_pixels"] = torch.cat([
-        torch.cat([torch.full((len(s["curve_pixels"]), 1), b, dtype=torch.int64), s["curve_pixels"]], 1)
-        for b, s in enumerate(samples)])
+    out["model_id"] = [s["model_id"] for s in samples]
     return out
-

@@ -22,10 +22,11 @@ import json
 import posixpath
 import tarfile
 from dataclasses import dataclass, field
-from typing import Iterable, Iterator, Mapping, Sequence
+from typing import Callable, Iterable, Iterator, Mapping, Sequence
 
 import fsspec
 import numpy as np
+from fsspec.implementations.local import LocalFileSystem
 
 from .. import layout
 from ..cameras import Camera
@@ -74,14 +75,15 @@ def split_member(name: str) -> tuple[str, str]:
     return key, file
 
 
+def view_of(file: str) -> int | None:
+    """The view index of a per-view file (``"v003.rgb.png" -> 3``), None for a per-model file."""
+    stem = file.partition(".")[0]
+    return int(stem[1:]) if stem[:1] == "v" and stem[1:].isdigit() else None
+
+
 def member_views(files: Iterable[str]) -> list[int]:
     """Indices of the views whose ``vNNN.view.json`` is among ``files``, sorted."""
-    out = []
-    for f in files:
-        stem, _, suffix = f.partition(".")
-        if suffix == "view.json" and stem[:1] == "v" and stem[1:].isdigit():
-            out.append(int(stem[1:]))
-    return sorted(out)
+    return sorted(i for f in files if f.endswith(".view.json") and (i := view_of(f)) is not None)
 
 
 class _Decoder:
@@ -156,8 +158,7 @@ def decode_model(model_id: str, files: Mapping[str, bytes], *, views: Sequence[i
             raise dec.fail(layout.view_name(missing[0], "view.json"),
                            f"missing (model has views {present})")
     decoded = [decode_view(dec, int(i)) for i in views]
-    extra = {f: b for f, b in files.items()
-             if f not in _DECODED and not (f[:1] == "v" and f.partition(".")[0][1:].isdigit())}
+    extra = {f: b for f, b in files.items() if f not in _DECODED and view_of(f) is None}
     return ModelData(model_id=model_id, curves=curves, scene=scene, views=decoded, extra=extra)
 
 
@@ -214,46 +215,113 @@ def shard_urls(source) -> list[str]:
     return [_join(source, s["name"]) for s in read_manifest(source)["shards"]]
 
 
-def iter_shard_members(url: str) -> Iterator[tuple[str, dict[str, bytes]]]:
-    """Stream a shard tar: ``(model_id, {file: bytes})`` per model, in tar order.
+def iter_shard_members(url: str, select: Callable[[str, list[str]], Iterable[str]] | None = None
+                       ) -> Iterator[tuple[str, dict[str, bytes]]]:
+    """Read a shard tar: ``(model_id, {file: bytes})`` per model, in tar order.
 
+    ``select(model_id, files)`` names the files of a model to read (default all). A local shard
+    is read by seeking, so unselected members are never read; any other fsspec URL is streamed.
     Members of one model must be consecutive (as ``build.shards.write_shard`` writes them). A
-    truncated or unreadable tar raises ``DataError`` naming the shard and the last member read.
+    truncated or unreadable tar raises ``DataError`` naming the shard and the member where it
+    breaks, after yielding the models before the damage.
     """
-    last = "(start of file)"
-    key, files = None, {}
+    state = {"last": "(start of file)"}
     try:
         fs, path = _fs(url)
         size = fs.size(path)
-        with fs.open(path, "rb") as f, tarfile.open(fileobj=f, mode="r|") as tar:
-            for info in tar:
-                if not info.isfile():
-                    continue
-                last = info.name
-                try:
-                    k, file = split_member(info.name)
-                except ValueError as e:
-                    raise DataError(str(e), path=url) from None
-                data = tar.extractfile(info).read()
-                if len(data) != info.size:
-                    raise DataError(f"member {info.name}: truncated ({len(data)} of {info.size} bytes)",
-                                    path=url)
-                if k != key:
-                    if key is not None:
-                        yield key, files
-                    key, files = k, {}
-                files[file] = data
-            # tarfile stops quietly at end of file on a header boundary; a complete tar has its
-            # two zero blocks there, so a file that ends sooner is a truncated one.
-            if size < tar.offset + 2 * tarfile.BLOCKSIZE:
-                raise DataError(f"truncated tar: ends after member {last} without the "
-                                f"end-of-archive blocks ({size} bytes)", path=url)
+        with fs.open(path, "rb") as f:
+            groups = _seek_groups if isinstance(fs, LocalFileSystem) else _stream_groups
+            yield from groups(f, url, size, select, state)
     except FileNotFoundError:
         raise DataError("missing", path=url) from None
     except (tarfile.TarError, EOFError, OSError) as e:
-        raise DataError(f"truncated or corrupt tar after member {last} ({e})", path=url) from None
+        raise DataError(f"truncated or corrupt tar after member {state['last']} ({e})", path=url) from None
+
+
+def _member_key(info: tarfile.TarInfo, url: str) -> tuple[str, str]:
+    try:
+        return split_member(info.name)
+    except ValueError as e:
+        raise DataError(str(e), path=url) from None
+
+
+def _check_data(info: tarfile.TarInfo, data: bytes, url: str) -> bytes:
+    if len(data) != info.size:
+        raise DataError(f"member {info.name}: truncated ({len(data)} of {info.size} bytes)", path=url)
+    return data
+
+
+def _end_error(size: int, end: int, state: dict, url: str) -> DataError | None:
+    """tarfile stops quietly at end of file on a header boundary; a complete tar has its two
+    zero blocks there, so a file that ends sooner is a truncated one."""
+    if size < end + 2 * tarfile.BLOCKSIZE:
+        return DataError(f"truncated tar: ends after member {state['last']} without the "
+                         f"end-of-archive blocks ({size} bytes)", path=url)
+    return None
+
+
+def _selected(key, files: dict[str, bytes], select) -> dict[str, bytes]:
+    if select is None:
+        return files
+    keep = set(select(key, list(files)))
+    return {f: b for f, b in files.items() if f in keep}
+
+
+def _stream_groups(f, url, size, select, state):
+    key, files = None, {}
+    with tarfile.open(fileobj=f, mode="r|") as tar:
+        for info in tar:
+            if not info.isfile():
+                continue
+            state["last"] = info.name
+            k, file = _member_key(info, url)
+            data = _check_data(info, tar.extractfile(info).read(), url)
+            if k != key:
+                if key is not None:
+                    yield key, _selected(key, files, select)
+                key, files = k, {}
+            files[file] = data
+        err = _end_error(size, tar.offset, state, url)
+    if err is not None:  # the last model may be cut short: it is not yielded
+        raise err
     if key is not None:
+        yield key, _selected(key, files, select)
+
+
+def _seek_groups(f, url, size, select, state):
+    groups: list[tuple[str, list[tuple[str, tarfile.TarInfo]]]] = []
+    tar = tarfile.open(fileobj=f, mode="r:")
+    err = None
+    try:
+        for info in tar:  # headers only: tarfile seeks over the data
+            if info.isfile():
+                k, file = _member_key(info, url)
+                if not groups or groups[-1][0] != k:
+                    groups.append((k, []))
+                groups[-1][1].append((file, info))
+    except tarfile.TarError as e:
+        err = DataError(f"corrupt tar header after member "
+                        f"{groups[-1][1][-1][1].name if groups else '(start of file)'} ({e})", path=url)
+    for n, (key, members) in enumerate(groups):
+        cut = next((info for _, info in members if info.offset_data + info.size > size), None)
+        if cut is not None:
+            raise DataError(f"truncated tar: member {cut.name} ends past the end of the file "
+                            f"({size} bytes)", path=url)
+        state["last"] = members[-1][1].name
+        if n == len(groups) - 1:
+            err = err or _end_error(size, tar.offset, state, url)
+            if err is not None:  # the last model may be cut short: it is not yielded
+                break
+        names = [file for file, _ in members]
+        keep = set(names if select is None else select(key, names))
+        files = {}
+        for file, info in members:
+            if file in keep:
+                f.seek(info.offset_data)
+                files[file] = _check_data(info, f.read(info.size), url)
         yield key, files
+    if err is not None:
+        raise err
 
 
 def _read_dir_files(path: str) -> dict[str, bytes]:

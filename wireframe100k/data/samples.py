@@ -2,9 +2,9 @@
 
 Arrays of a sample with V views of Ho x Wo pixels and Q curve instances (see ``make_sample``):
 
-- ``view_ids`` (V,) int64; ``rgb`` (V, Ho, Wo, 3) uint8; ``depth`` (V, Ho, Wo) float32 metres;
-  ``fg`` (V, Ho, Wo) bool; ``K`` (V, 3, 3) and ``w2c`` (V, 4, 4) float64 (K updated for the resize
-  and crop);
+- ``view_ids`` (V,) int64; ``images`` (V, 3, Ho, Wo) float32 in [0, 1]; ``depth`` (V, 1, Ho, Wo)
+  float32 metres; ``fg`` (V, 1, Ho, Wo) float32 {0, 1}; ``K`` (V, 3, 3) (updated for the resize and
+  crop) and ``w2c`` (V, 4, 4) float32;
 - ``curve_ids`` (Q,) int64: the sorted ids of the curves with at least one pixel in a chosen view
   (after cropping); ``curve_types`` (Q,) int64 (``curves.CURVE_CLASS_IDS``);
 - ``curve_pixels`` (N, 4) int64 rows (v, q, y, x): the instance masks in sparse form, sorted;
@@ -83,14 +83,22 @@ def arc_length_points(c: Curve, n: int) -> np.ndarray:
     return c.points(np.interp(np.linspace(0.0, s[-1], n), s, t))
 
 
+def numpy_alloc(spec: dict[str, tuple[tuple[int, ...], np.dtype]]) -> dict[str, np.ndarray]:
+    """The default allocator of ``make_sample``: one uninitialised numpy array per key."""
+    return {k: np.empty(shape, dtype) for k, (shape, dtype) in spec.items()}
+
+
 def make_sample(model: ModelData, *, size: tuple[int, int] | None = None, augment: Augment | None = None,
                 rng: np.random.Generator | None = None, n_curve_points: int = 64,
-                masks: str = "dense") -> dict:
+                masks: str = "dense", alloc=numpy_alloc, zeroed: bool = False) -> dict:
     """The sample of ``model`` over all its decoded views (see the module docstring).
 
     ``size``: output (H, W) (default the views' own, which must then agree); ``augment`` with
     ``rng``: random scale / crop / blur per view; ``masks``: "dense" adds ``curve_masks``,
-    "sparse" keeps only ``curve_pixels``.
+    "sparse" keeps only ``curve_pixels``. ``alloc({key: (shape, dtype)}) -> {key: array}`` makes
+    the output arrays in one call (the torch dataset puts them all in one shared-memory block,
+    which a DataLoader worker then hands over without copying); ``zeroed``: its arrays come
+    zero-filled (so the dense masks need no clearing).
     """
     if masks not in ("dense", "sparse"):
         raise ValueError(f"masks must be 'dense' or 'sparse', got {masks!r}")
@@ -101,38 +109,48 @@ def make_sample(model: ModelData, *, size: tuple[int, int] | None = None, augmen
     warps = [ViewWarp.plan(v.camera.width, v.camera.height, size, augment, rng) for v in model.views]
     wo, ho = warps[0].out
     pix = [w.pixels(v.yx, v.ids) for v, w in zip(model.views, warps)]
-    curve_ids = np.unique(np.concatenate([i for _, i in pix])) if pix else np.zeros(0, np.int64)
+    curve_ids = np.unique(np.concatenate([i for _, i in pix])).astype(np.int64)
     by_id = model.curves.by_id()
     unknown = [int(i) for i in curve_ids if int(i) not in by_id]
     if unknown:
         raise DataError(f"model {model.model_id}: curve ids {unknown[:5]} in the masks but not in curves.json")
     curves = [by_id[int(i)] for i in curve_ids]
-    rows = [np.column_stack([np.full(len(i), v), np.searchsorted(curve_ids, i), yx])
-            for v, (yx, i) in enumerate(pix)]
-    curve_pixels = np.concatenate(rows).astype(np.int64) if rows else np.zeros((0, 4), np.int64)
     vecs = [curve_params_vector(c) for c in curves]
-    dim = max([MIN_PARAM_DIM, *map(len, vecs)])
-    params = np.zeros((len(curves), dim), np.float32)
-    for q, p in enumerate(vecs):
-        params[q, :len(p)] = p
-    out = {
-        "model_id": model.model_id,
+    small = {
         "view_ids": np.array([v.index for v in model.views], np.int64),
-        "rgb": np.stack([w.rgb(v.rgb) for v, w in zip(model.views, warps)]),
-        "depth": np.stack([w.depth(v.depth) for v, w in zip(model.views, warps)]),
-        "fg": np.stack([w.mask(v.fg) for v, w in zip(model.views, warps)]),
         "K": np.stack([w.K(v.camera.K) for v, w in zip(model.views, warps)]),
         "w2c": np.stack([v.camera.w2c for v in model.views]),
-        "curve_ids": curve_ids.astype(np.int64),
+        "curve_ids": curve_ids,
         "curve_types": np.array([CURVE_CLASS_IDS[c.type] for c in curves], np.int64),
-        "curve_pixels": curve_pixels,
-        "curve_points": np.stack([arc_length_points(c, n_curve_points) for c in curves]).astype(np.float32)
-        if curves else np.zeros((0, n_curve_points, 3), np.float32),
-        "curve_params": params,
+        "curve_pixels": np.concatenate([np.column_stack([np.full(len(i), v), np.searchsorted(curve_ids, i), yx])
+                                        for v, (yx, i) in enumerate(pix)]).astype(np.int64),
+        "curve_points": np.stack([arc_length_points(c, n_curve_points) for c in curves])
+        if curves else np.zeros((0, n_curve_points, 3)),
         "curve_param_len": np.array([len(p) for p in vecs], np.int64),
     }
+    dtypes = {"K": np.float32, "w2c": np.float32, "curve_points": np.float32}
+    n, q = len(model.views), len(curves)
+    spec = {k: (a.shape, dtypes.get(k, a.dtype)) for k, a in small.items()}
+    spec.update(images=((n, 3, ho, wo), np.float32), depth=((n, 1, ho, wo), np.float32),
+                fg=((n, 1, ho, wo), np.float32),
+                curve_params=((q, max([MIN_PARAM_DIM, *map(len, vecs)])), np.float32))
     if masks == "dense":
-        dense = np.zeros((len(model.views), len(curves), ho, wo), bool)
-        dense[tuple(curve_pixels.T)] = True
-        out["curve_masks"] = dense
+        spec["curve_masks"] = ((n, q, ho, wo), np.bool_)
+    out = alloc(spec)
+    for k, a in small.items():
+        out[k][...] = a
+    out["curve_params"][...] = 0
+    for j, p in enumerate(vecs):
+        out["curve_params"][j, :len(p)] = p
+    # each view is written once, straight into the sample's arrays (no stacking copies)
+    for k, (v, w) in enumerate(zip(model.views, warps)):
+        np.multiply(w.rgb(v.rgb).transpose(2, 0, 1), np.float32(1 / 255), out=out["images"][k])
+        out["depth"][k, 0] = w.depth(v.depth)
+        out["fg"][k, 0] = w.mask(v.fg)
+    if masks == "dense":
+        dense = out["curve_masks"]
+        if not zeroed:
+            dense[...] = False
+        dense[tuple(small["curve_pixels"].T)] = True
+    out["model_id"] = model.model_id
     return out
