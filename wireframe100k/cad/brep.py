@@ -206,14 +206,15 @@ def edge_curve(curve_id: int, edge, tolerance: float) -> Curve:
 
 
 def _face_normal(surface: BRepAdaptor_Surface, uv, reversed_: bool):
-    """Unit outward normal at (u, v), or None where the surface is singular (a cone's apex)."""
+    """Unit outward normal (3,) at (u, v), or None where the surface is singular (a cone's apex)."""
     p, du, dv = gp_Pnt(), gp_Vec(), gp_Vec()
     surface.D1(uv[0], uv[1], p, du, dv)
-    n = np.cross(_xyz(du), _xyz(dv))
-    norm = np.linalg.norm(n)
+    n = du.Crossed(dv)  # gp arithmetic: numpy is slow on single 3-vectors
+    norm = n.Magnitude()
     if norm < 1e-12:
         return None
-    return -n / norm if reversed_ else n / norm
+    k = (-1.0 if reversed_ else 1.0) / norm
+    return np.array([n.X() * k, n.Y() * k, n.Z() * k])
 
 
 class _FaceSide:

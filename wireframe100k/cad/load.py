@@ -132,29 +132,64 @@ def _load_step(spec: ModelSpec, step_path: Path, cad: CadConfig, clock: _Clock, 
     return CadModel(model_id=spec.model_id, curves=doc, mesh=mesh, timings=clock.done())
 
 
+# Length units a mesh may be written in relative to its features (m vs mm, inch vs mm, cm vs mm).
+_UNIT_FACTORS = (1.0, 1000.0, 1e-3, 25.4, 1 / 25.4, 10.0, 0.1)
+
+
+def _union(box: np.ndarray, curves) -> np.ndarray:
+    if not curves:
+        return box
+    cb = curves_bbox(curves)
+    return np.stack([np.minimum(box[0], cb[0]), np.maximum(box[1], cb[1])])
+
+
+def _mesh_unit_scale(vertices: np.ndarray, curves, path) -> float:
+    """The factor that brings a mesh to its features' units (ABC meshes converted to STL are
+    sometimes in metres while the features are in mm), from the two bounding boxes."""
+    cbox = curves_bbox(curves)
+    mbox = np.stack([vertices.min(axis=0), vertices.max(axis=0)])
+    ratio = _side(cbox) / max(_side(mbox), 1e-300)
+    factor = min(_UNIT_FACTORS, key=lambda f: abs(np.log(ratio / f)))
+    scaled = mbox * factor
+    off = np.abs(0.5 * (scaled[0] + scaled[1]) - 0.5 * (cbox[0] + cbox[1])).max() / _side(cbox)
+    if abs(np.log(ratio / factor)) > 0.05 or off > 0.05:
+        raise CadError(f"mesh does not fit its features' curves (bbox sides {_side(mbox):.6g} vs "
+                       f"{_side(cbox):.6g}, centres {off:.1%} of the size apart)", path=path)
+    if factor != 1.0:
+        log.info("%s: mesh scaled by %g to the features' units", path, factor)
+    return factor
+
+
 def _load_features(spec: ModelSpec, cad: CadConfig, clock: _Clock) -> CadModel:
     if spec.features_path is None or spec.mesh_path is None:
         raise CadError(f"model {spec.model_id}: an abc_features model needs a features file and a mesh")
     raw = abc.read_features(spec.features_path)
     mesh_cad = read_mesh(spec.mesh_path)
     clock.lap("read")
-    mesh_box = np.stack([mesh_cad.vertices.min(axis=0), mesh_cad.vertices.max(axis=0)])
+    vertices = np.asarray(mesh_cad.vertices, dtype=np.float64)
     # An OBJ keeps ABC's vertex order, which ``vert_indices`` refer to; an STL does not.
-    vertices = mesh_cad.vertices if spec.mesh_path.suffix.lower() == ".obj" else None
-    curves = abc.features_curves(raw, cad.bezier_tolerance * _side(mesh_box), spec.features_path, vertices)
+    index_vertices = vertices if spec.mesh_path.suffix.lower() == ".obj" else None
+    # A first pass with one Bezier per B-spline span (tolerance inf) gives the curves' extent,
+    # for the mesh's units and the object size the conversion tolerance is relative to.
+    probe = abc.features_curves(raw, np.inf, spec.features_path, index_vertices)
+    mesh_scale = _mesh_unit_scale(vertices, probe, spec.mesh_path) if probe else 1.0
+    vertices = vertices * mesh_scale
+    mesh_box = np.stack([vertices.min(axis=0), vertices.max(axis=0)])
+    curves = abc.features_curves(raw, cad.bezier_tolerance * _side(_union(mesh_box, probe)),
+                                 spec.features_path, index_vertices)
     # Mesh vertices can miss a curved surface's extreme points; the exact curves do not.
-    box = mesh_box if not curves else np.stack([np.minimum(mesh_box[0], curves_bbox(curves)[0]),
-                                                np.maximum(mesh_box[1], curves_bbox(curves)[1])])
+    box = _union(mesh_box, curves)
     norm = Normalization.from_bbox(box, cad.object_size)
     world = [c.transformed(norm.scale, None, norm.t) for c in curves]
     source = {"kind": "abc_features", "file": spec.features_path.name,
               "sha256": sha256_file(spec.features_path), "mesh_file": spec.mesh_path.name,
               "mesh_sha256": sha256_file(spec.mesh_path)}
+    if mesh_scale != 1.0:
+        source["mesh_scale"] = mesh_scale
     doc = CurvesDocument(model_id=spec.model_id, curves=world, source=source,
                          normalization=norm.to_dict(), sharp_source="abc_features")
     clock.lap("curves")
-    mesh = trimesh.Trimesh(vertices=norm.apply(mesh_cad.vertices), faces=np.asarray(mesh_cad.faces),
-                           process=False)
+    mesh = trimesh.Trimesh(vertices=norm.apply(vertices), faces=np.asarray(mesh_cad.faces), process=False)
     clock.lap("mesh")
     return CadModel(model_id=spec.model_id, curves=doc, mesh=mesh, timings=clock.done())
 

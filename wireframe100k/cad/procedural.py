@@ -234,18 +234,23 @@ def build_part(seed: int):
 
 
 def write_step(shape, path, name: str) -> None:
-    """STEP AP214 in mm with a fixed header (name and timestamp), written atomically."""
+    """STEP AP214 in mm with a fixed header and product name (``name``), written atomically."""
     path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    Interface_Static.SetCVal_s("write.step.schema", "AP214IS")
-    Interface_Static.SetCVal_s("write.step.unit", "MM")
-    writer = STEPControl_Writer()
+    writer = STEPControl_Writer()  # first: it registers the settings below on first use
+    for key, value in (("write.step.schema", "AP214IS"), ("write.step.unit", "MM"),
+                       ("write.step.product.name", name)):
+        if not Interface_Static.SetCVal_s(key, value):
+            raise CadError(f"cannot set the STEP writer's {key}", path=path)
     writer.Transfer(shape.wrapped, STEPControl_AsIs)
     if writer.Write(str(tmp)) != IFSelect_RetDone:
         raise CadError("STEP export failed", path=path)
     text = tmp.read_text()
     # OCCT stamps the write time into FILE_NAME: replace it so the same part gives the same bytes.
     text = re.sub(r"FILE_NAME\('[^']*','[^']*'", f"FILE_NAME('{name}','{_FIXED_TIMESTAMP}'", text, count=1)
+    # ...and appends a per-process counter to the product name: bytes would depend on how many
+    # parts the process wrote before.
+    text = re.sub(rf"PRODUCT\('{re.escape(name)} \d+','{re.escape(name)} \d+'", f"PRODUCT('{name}','{name}'", text)
     tmp.write_text(text)
     os.replace(tmp, path)
 
