@@ -28,8 +28,11 @@ def blender_camera_params(K, width: int, height: int) -> dict:
     fx, fy, cx, cy, skew = K[0, 0], K[1, 1], K[0, 2], K[1, 2], K[0, 1]
     if not (fx > 0 and fy > 0) or abs(skew) > 1e-9 * fx or K[1, 0] or K[2, 0] or K[2, 1] or K[2, 2] != 1:
         raise ValueError(f"K must be [[fx, 0, cx], [0, fy, cy], [0, 0, 1]] with fx, fy > 0, got {K.tolist()}")
-    # fy = fx * pax / pay; Blender wants both aspects >= 1.
-    pax, pay = (fy / fx, 1.0) if fy >= fx else (1.0, fx / fy)
+    # fy = fx * pax / pay; Blender wants both aspects >= 1. Equal up to rounding means square.
+    if abs(fy - fx) <= 1e-9 * fx:
+        pax = pay = 1.0
+    else:
+        pax, pay = (fy / fx, 1.0) if fy >= fx else (1.0, fx / fy)
     return {"lens": fx * SENSOR_WIDTH_MM / width, "sensor_width": SENSOR_WIDTH_MM,
             "sensor_fit": "HORIZONTAL",
             "shift_x": ((width - 1) / 2.0 - cx) / width,

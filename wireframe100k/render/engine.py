@@ -18,6 +18,7 @@ import numpy as np
 from .. import layout
 from ..errors import RenderError
 from . import blender_scene as bs
+from .camera import blender_camera_params
 from .passes import read_passes
 
 GPU_BACKENDS = ("OPTIX", "CUDA", "HIP", "ONEAPI", "METAL")
@@ -119,6 +120,21 @@ def configure(settings: dict, backend: str, threads: int) -> None:
     r.use_file_extension = False
 
 
+def check_views(views: list[dict], where) -> None:
+    """Every view can be rendered as given (before anything is built or written)."""
+    for i, view in enumerate(views):
+        try:
+            p = blender_camera_params(view["K"], int(view["width"]), int(view["height"]))
+        except (KeyError, TypeError, ValueError) as e:
+            raise RenderError(f"view {i} has no valid camera ({e})", path=where) from None
+        if p["pixel_aspect_x"] != 1.0 or p["pixel_aspect_y"] != 1.0:
+            # Blender 5.0.1 fails to write a multilayer EXR with non-square pixels
+            # ("Conflicting attributes ... 'pixelAspectRatio'"), so fx != fy cannot be rendered.
+            raise RenderError(f"view {i} has non-square pixels (fx {view['K'][0][0]:g} != fy "
+                              f"{view['K'][1][1]:g}), which Blender's multilayer EXR output "
+                              "cannot write", path=where)
+
+
 def build(V: np.ndarray, F: np.ndarray, scene: dict, assets_root: Path | None, device: str,
           threads: int):
     """A fresh Blender scene for ``scene`` with the mesh (V, F); returns (camera, backend)."""
@@ -131,6 +147,14 @@ def build(V: np.ndarray, F: np.ndarray, scene: dict, assets_root: Path | None, d
         bs.add_ground(scene["ground"], assets_root)
     bs.setup_world(scene["lighting"], assets_root)
     return bs.add_camera(), backend
+
+
+def _write(path: Path, write, data, written: list) -> None:
+    try:
+        write(path, data)
+    except OSError as e:
+        raise RenderError(f"cannot write this file ({e.strerror or e})", path=path) from None
+    written.append(path)
 
 
 def render_model(mesh_path, scene: dict, out_dir, scratch_dir, device: str = "cpu", threads: int = 0,
@@ -147,6 +171,7 @@ def render_model(mesh_path, scene: dict, out_dir, scratch_dir, device: str = "cp
     views = scene.get("cameras") or []
     if not views:
         raise RenderError("the scene has no cameras", path=out_dir)
+    check_views(views, mesh_path)
     prepare_out_dir(out_dir)
     V, F = load_mesh(mesh_path)
     root = assets_dir if assets_dir is not None else scene.get("assets", {}).get("cache_dir")
@@ -174,15 +199,12 @@ def render_model(mesh_path, scene: dict, out_dir, scratch_dir, device: str = "cp
                                         ("fg.png", layout.write_fg, p["fg"]),
                                         ("view.json", layout.write_json,
                                          {k: view[k] for k in ("K", "w2c", "width", "height")})):
-                path = out_dir / layout.view_name(i, suffix)
-                write(path, data)
-                written.append(path)
+                _write(out_dir / layout.view_name(i, suffix), write, data, written)
             times["write"] += time.perf_counter() - t
-        path = out_dir / layout.SCENE_FILE
-        layout.write_json(path, {**scene, "blender_version": bpy.app.version_string})
-        written.append(path)
+        _write(out_dir / layout.SCENE_FILE, layout.write_json,
+               {**scene, "blender_version": bpy.app.version_string}, written)
     except BaseException:
-        for path in written:
+        for path in written + list(out_dir.glob(f".*.tmp-{os.getpid()}")):
             path.unlink(missing_ok=True)
         raise
     finally:

@@ -17,6 +17,7 @@ import multiprocessing as mp
 import os
 import shutil
 import signal
+import sys
 import tempfile
 import time
 import traceback
@@ -44,8 +45,20 @@ def _scratch_root() -> str | None:
     return "/dev/shm" if os.path.isdir("/dev/shm") and os.access("/dev/shm", os.W_OK) else None
 
 
+def _drop_blender_script_paths() -> None:
+    """Spawn copies the parent's sys.path; if the parent imported bpy, that holds Blender's script
+    folders, whose pure-Python ``bpy`` package would shadow the real module here. Drop them (the
+    real ``import bpy`` adds them back)."""
+    def is_blender_scripts(p: str) -> bool:
+        parts = Path(p).parts
+        return "scripts" in parts and ("bpy" in parts or "blender" in parts)
+
+    sys.path[:] = [p for p in sys.path if not is_blender_scripts(p)]
+
+
 def _serve(conn, device: str, threads: int, log_path: str) -> None:
     """Child main loop: ("render", kwargs) -> ("ok", timings) | ("error", WireframeError)."""
+    _drop_blender_script_paths()
     fd = os.open(log_path, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
     os.dup2(fd, 1)
     os.dup2(fd, 2)
@@ -97,6 +110,7 @@ class RenderWorker:
         self._proc = None
         self._conn = None
         self._served = 0  # models served by the current child
+        self._out_dir = None  # the folder the child is writing into
         self.children_started = 0
         self.history: list[dict] = []
 
@@ -165,10 +179,18 @@ class RenderWorker:
             return ""
         return "\n".join(lines[-LOG_TAIL_LINES:])
 
+    def _kill(self) -> int:
+        """Kill the child and remove its half-written temporaries; returns its pid."""
+        pid = self._proc.pid
+        self._stop(kill=True)
+        if self._out_dir is not None:
+            for tmp in Path(self._out_dir).glob(f".*.tmp-{pid}"):
+                tmp.unlink(missing_ok=True)
+        return pid
+
     def _died(self, doing: str) -> RenderError:
-        proc = self._proc
-        proc.join(5)
-        code = proc.exitcode
+        self._proc.join(5)
+        code = self._proc.exitcode
         how = f"exit code {code}"
         if code is not None and code < 0:
             try:
@@ -176,8 +198,8 @@ class RenderWorker:
             except ValueError:
                 how = f"killed by signal {-code}"
         tail = self._log_tail()
-        self._stop(kill=True)
-        return RenderError(f"the render worker (pid {proc.pid}) died ({how}) while {doing}"
+        pid = self._kill()
+        return RenderError(f"the render worker (pid {pid}) died ({how}) while {doing}"
                            + (f"; last lines of its log:\n{tail}" if tail else ""))
 
     def _receive(self, timeout: float | None, doing: str):
@@ -193,8 +215,7 @@ class RenderWorker:
             if not self._proc.is_alive():
                 raise self._died(doing)
             if deadline is not None and time.monotonic() >= deadline:
-                pid = self._proc.pid
-                self._stop(kill=True)
+                pid = self._kill()
                 raise RenderError(f"the render worker (pid {pid}) took over {timeout:g} s while "
                                   f"{doing} and was killed (render.model_timeout_s)")
 
@@ -211,11 +232,15 @@ class RenderWorker:
         payload = {"mesh_path": str(mesh_path), "scene": scene, "out_dir": str(out_dir),
                    "assets_dir": None if assets_dir is None else str(assets_dir)}
         pid = self._proc.pid
+        self._out_dir = out_dir
         try:
-            self._conn.send(("render", payload))
-        except (OSError, EOFError):
-            raise self._died(f"receiving the model {mesh_path}") from None
-        kind, result = self._receive(self.cfg.model_timeout_s or None, f"rendering {mesh_path}")
+            try:
+                self._conn.send(("render", payload))
+            except (OSError, EOFError):
+                raise self._died(f"receiving the model {mesh_path}") from None
+            kind, result = self._receive(self.cfg.model_timeout_s or None, f"rendering {mesh_path}")
+        finally:
+            self._out_dir = None
         self._served += 1
         if kind == "error":
             raise result
