@@ -26,7 +26,8 @@ import numpy as np
 _CHECK_SAMPLES = 15
 # A curve needing more pieces than this is not smooth enough to convert (a modelling error).
 MAX_SEGMENTS = 4096
-_NUDGE = 1e-9
+# A piece narrower than this fraction of the whole range means the curve is not smooth there.
+_MIN_PIECE = 1e-9
 
 Evaluator = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
 
@@ -61,6 +62,7 @@ def bezier_chain(evaluate: Evaluator, breaks, tolerance: float) -> tuple[np.ndar
     if breaks.size < 2:
         raise BezierFitError("a curve needs a parameter range with two distinct ends")
     # Work list of pieces, in order; a piece out of tolerance is replaced by its two halves.
+    min_piece = _MIN_PIECE * (breaks[-1] - breaks[0])
     pending = list(zip(breaks[:-1], breaks[1:]))[::-1]
     ctrl_out: list[np.ndarray] = []
     u_out: list[float] = [float(breaks[0])]
@@ -68,8 +70,9 @@ def bezier_chain(evaluate: Evaluator, breaks, tolerance: float) -> tuple[np.ndar
         u0, u1 = pending.pop()
         h = u1 - u0
         # End derivatives are taken just inside the piece: at a kink (a knot of full multiplicity)
-        # each side needs its own one-sided derivative. The nudge changes them by ~1e-9 h |C''|.
-        nudge = _NUDGE * h
+        # each side needs its own one-sided derivative. The nudge (a few ulps of u, at least
+        # 1e-12 h) changes a smooth curve's derivative by ~nudge |C''|: negligible.
+        nudge = max(1e-12 * h, 8 * np.finfo(float).eps * max(abs(u0), abs(u1)))
         u = np.concatenate([[u0, u1, u0 + nudge, u1 - nudge], u0 + h * _CHECK_S])
         p, d = evaluate(u)
         ctrl = _hermite(p[0], d[2], p[1], d[3], h)
@@ -78,6 +81,9 @@ def bezier_chain(evaluate: Evaluator, breaks, tolerance: float) -> tuple[np.ndar
             ctrl_out.append(ctrl)
             u_out.append(float(u1))
             continue
+        if h < min_piece:
+            raise BezierFitError(f"curve is not smooth near parameter {u0:.9g} (deviation "
+                                 f"{deviation:.3g} > {tolerance:.3g} on a piece of width {h:.3g})")
         if len(ctrl_out) + len(pending) + 2 > MAX_SEGMENTS:
             raise BezierFitError(f"curve not within tolerance {tolerance:.3g} after {MAX_SEGMENTS} "
                                  f"segments (deviation {deviation:.3g} on [{u0:.9g}, {u1:.9g}])")

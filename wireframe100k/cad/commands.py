@@ -37,11 +37,11 @@ def _curves(args) -> int:
     if args.sharp_source is not None:
         overrides["sharp_source"] = args.sharp_source
     cad = CadConfig(**overrides)
-    spec = spec_from_input(args.input, args.mesh)
-    model = load_model(spec, cad)
     for out in (args.out, args.mesh_out):
         if out is not None and not out.parent.is_dir():
             raise CadError("output folder does not exist", path=out.parent)
+    spec = spec_from_input(args.input, args.mesh)
+    model = load_model(spec, cad)
     model.curves.save(args.out)
     if args.mesh_out is not None:
         write_mesh_ply(model.mesh, args.mesh_out)
