@@ -88,13 +88,15 @@ def merge(*meshes) -> trimesh.Trimesh:
     return trimesh.util.concatenate(meshes)
 
 
-def ray_visible(points, eye, mesh: trimesh.Trimesh, slack: float = 1e-3) -> np.ndarray:
+def ray_visible(points, eye, mesh: trimesh.Trimesh, slack=1e-3) -> np.ndarray:
     """True where the segment from ``eye`` to each point (N, 3) hits no triangle more than
-    ``slack`` metres before the point: exact visibility against the mesh, no depth map involved."""
+    ``slack`` metres (scalar or (N,)) before the point: exact visibility against the mesh, no
+    depth map involved."""
     P = np.asarray(points, float)
     eye = np.asarray(eye, float)
     T = mesh.triangles  # (F, 3, 3)
     v0, e1, e2 = T[:, 0], T[:, 1] - T[:, 0], T[:, 2] - T[:, 0]
+    slack = np.broadcast_to(np.asarray(slack, float), (len(P),))
     vis = np.ones(len(P), bool)
     for a in range(0, len(P), 256):
         d = P[a:a + 256] - eye  # (R, 3), the point at t = 1
@@ -108,17 +110,19 @@ def ray_visible(points, eye, mesh: trimesh.Trimesh, slack: float = 1e-3) -> np.n
         qv = np.cross(tv, e1)  # (F, 3)
         v = np.einsum("rk,fk->rf", d, qv) * inv
         t = np.einsum("fk,fk->f", e2, qv)[None] * inv
-        hit = ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 0) & (t < 1 - slack / length[:, None])
+        hit = ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 0) & (t < 1 - slack[a:a + 256, None] / length[:, None])
         vis[a:a + 256] = ~hit.any(axis=1)
     return vis
 
 
 def ground_truth(curve, cam: Camera, mesh, spacing_px: float = 0.4, doubt_px: float = 1.5):
-    """Dense samples of ``curve`` with exact visibility: (uv (N, 2), state (N,)) where state is
-    1 = visible (the ray to the point hits nothing before it), 0 = robustly hidden (also hidden
-    for rays through the 8 image points ``doubt_px`` away, at the same camera depth: farther from an
-    occluding outline than a depth map with one sample per pixel can resolve), -1 = neither, or off
-    the image, or behind the camera."""
+    """Dense samples of ``curve`` with exact visibility: (points (N, 3), uv (N, 2), state (N,)):
+    1 = visible (the ray to the point hits nothing more than 1 mm before it); 0 = robustly hidden:
+    also hidden for the rays through the 8 image points ``doubt_px`` away, by a surface more than
+    1 mm + 3 * doubt_px pixel footprints in front of the point's depth (a surface the point lies
+    on, seen at a slant, rises that much over doubt_px), so the point is farther from any occluding
+    outline than a depth map with one sample per pixel resolves; -1 = neither, or off the image.
+    """
     f = cam.K[0, 0]
     z = cameras.to_camera(curve.points(np.linspace(*curve.domain(), 64)), cam.w2c)[:, 2]
     pts = curve.sample(spacing_px * max(0.05, z.min()) / f / 1.2)
@@ -132,9 +136,11 @@ def ground_truth(curve, cam: Camera, mesh, spacing_px: float = 0.4, doubt_px: fl
     for a in np.linspace(0, 2 * np.pi, 8, endpoint=False):
         q = uv[cand] + doubt_px * np.array([np.cos(a), np.sin(a)])
         p2 = cameras.pixels_to_world(q, z[cand], cam.K, cam.w2c)
-        robust &= ~ray_visible(p2, cam.center, mesh)
+        margin = 1e-3 + 3 * doubt_px * z[cand] / f
+        robust &= ~ray_visible(p2, cam.center, mesh, slack=margin * np.linalg.norm(p2 - cam.center, axis=1)
+                               / z[cand])
     state[cand[robust]] = 0
-    return uv, state
+    return pts, uv, state
 
 
 def step_block():
