@@ -25,8 +25,8 @@ import torch.nn.functional as F
 from scipy.optimize import linear_sum_assignment
 from torch import Tensor
 
+from ..data.sampling import sample_points
 from .config import NONE_CLASS, NUM_CLASSES, LossConfig
-from .sampling import curve_biased_points
 
 
 def weighted_bce(logits: Tensor, targets: Tensor, beta: Tensor | float | None = None) -> Tensor:
@@ -137,19 +137,20 @@ def match(class_logits: Tensor, mask_logits: Tensor, gt_classes: Tensor, gt_mask
     return qi.astype(np.int64), gi.astype(np.int64)
 
 
-def point_logits(mask_embed: Tensor, emb: Tensor, idx: Tensor, width_padded: int, width: int) -> Tensor:
-    """Mask logits (Q, V, P) at sampled points. mask_embed (Q, E); emb (V, E, Hp, Wp); idx (V, P)
-    flat indices into the unpadded H x W grid of width ``width``."""
-    y, x = idx // width, idx % width
+def point_logits(mask_embed: Tensor, emb: Tensor, yx: Tensor) -> Tensor:
+    """Mask logits (Q, V, P) at sampled points: mask_embed (Q, E); emb (V, E, Hp, Wp); yx (V, P, 2)
+    pixel rows and columns."""
     flat = emb.flatten(2)  # (V, E, Hp*Wp)
-    g = torch.gather(flat, 2, (y * width_padded + x)[:, None, :].expand(-1, flat.shape[1], -1))
+    idx = yx[..., 0] * emb.shape[-1] + yx[..., 1]
+    g = torch.gather(flat, 2, idx[:, None, :].expand(-1, flat.shape[1], -1))
     return torch.einsum("qe,vep->qvp", mask_embed, g)
 
 
 class CurveCriterion:
     """The training loss of one batch.
 
-    Per sample: points are drawn once (``curve_biased_points`` over the valid views); every decoder
+    Per sample: points are drawn once per valid view (``wireframe100k.data.sampling.sample_points``:
+    ``curve_ratio`` of them within ``near_px`` of a curve pixel, on the CPU with ``generator``); every decoder
     layer (or only the last without ``aux_loss``) is matched to the curves on those points and
     gets class cross-entropy ("none" for unmatched queries, weight ``none_weight``) + weighted
     BCE + dice on the points. The last layer's matched masks, dense at full resolution (up to
@@ -166,7 +167,6 @@ class CurveCriterion:
         cfg = self.cfg
         emb = model.pixel_embedding(out)  # (B, V, E, Hp, Wp)
         H, W = out.size
-        Wp = emb.shape[-1]
         B = emb.shape[0]
         class_w = torch.ones(NUM_CLASSES, device=emb.device)
         class_w[NONE_CLASS] = cfg.none_weight
@@ -178,13 +178,16 @@ class CurveCriterion:
             gt_cls = batch["curve_types"][b][g_ok]
             gt_dense = batch["curve_masks"][b][vv][:, g_ok]  # (v, G, H, W) bool
             G = gt_cls.numel()
-            union = gt_dense.any(1) if G else torch.zeros(len(vv), H, W, dtype=torch.bool, device=emb.device)
-            idx = curve_biased_points(union, cfg.points_per_view, cfg.curve_ratio, cfg.near_px, generator)
+            union = gt_dense.any(1) if G else torch.zeros(len(vv), H, W, dtype=torch.bool)
+            yx, _ = sample_points(union.cpu(), cfg.points_per_view, generator=generator,
+                                  curve_ratio=cfg.curve_ratio, radius=cfg.near_px)
+            yx = yx.to(emb.device)  # (v, P, 2)
+            idx = yx[..., 0] * W + yx[..., 1]
             gt_pts = torch.gather(gt_dense.flatten(2), 2, idx[:, None, :].expand(-1, G, -1))  # (v, G, P)
             gt_pts = gt_pts.permute(1, 0, 2).reshape(G, -1).float()
             e_b = emb[b, vv]
             for li, (cls_logits, m_embed) in enumerate(layers):
-                logits = point_logits(m_embed[b], e_b, idx, Wp, W).flatten(1)  # (Q, v*P)
+                logits = point_logits(m_embed[b], e_b, yx).flatten(1)  # (Q, v*P)
                 qi, gi = (torch.as_tensor(a, device=emb.device) for a in
                           match(cls_logits[b], logits, gt_cls, gt_pts, cfg.cost_class, cfg.cost_mask, cfg.cost_dice))
                 target_cls = torch.full((cls_logits.shape[1],), NONE_CLASS, dtype=torch.long, device=emb.device)

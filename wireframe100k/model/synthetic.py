@@ -53,7 +53,8 @@ def _arc_points(curve, n: int) -> np.ndarray:
 
 def synthetic_sample(rng: np.random.Generator, n_views: int = 4, size: int = 64, n_curves: int = 3,
                      width_px: int = 2, points: int = 32) -> dict:
-    """One sample dict with the keys and dtypes of ``wireframe100k.data.Wireframe100K``."""
+    """One sample dict with the keys and dtypes of ``wireframe100k.data.Wireframe100K`` (batch it
+    with ``wireframe100k.data.collate``)."""
     H = W = size
     curves = random_curves(rng, n_curves)
     Q = len(curves)
@@ -96,13 +97,6 @@ def synthetic_sample(rng: np.random.Generator, n_views: int = 4, size: int = 64,
         "curve_ids": torch.tensor([c.id for c in curves], dtype=torch.int64),
         "curve_types": torch.tensor([CURVE_CLASS_IDS[c.type] for c in curves], dtype=torch.int64),
         "curve_masks": torch.from_numpy(masks),
+        "curve_pixels": torch.from_numpy(np.argwhere(masks).astype(np.int64)),  # rows (v, q, y, x)
         "curve_points": torch.tensor(np.stack([_arc_points(c, points) for c in curves]), dtype=torch.float32),
     }
-
-
-def as_batch(sample: dict) -> dict:
-    """A batch of one sample, as ``collate`` makes it: leading dim 1, all views and curves valid."""
-    out = {k: ([v] if isinstance(v, str) else v[None]) for k, v in sample.items()}
-    out["view_valid"] = torch.ones(1, len(sample["view_ids"]), dtype=torch.bool)
-    out["curve_valid"] = torch.ones(1, len(sample["curve_ids"]), dtype=torch.bool)
-    return out
