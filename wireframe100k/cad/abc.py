@@ -125,13 +125,12 @@ class _Entry:
         return float(vp[0]), float(vp[-1])
 
 
-def _line(e: _Entry) -> Line:
+def _line(e: _Entry) -> Line | None:
+    """The segment, or None for a zero-length one (a sliver edge: no curve to draw)."""
     loc, direction = e.array("location", (3,)), e.array("direction", (3,))
     t0, t1 = e.param_range()
     p0, p1 = loc + t0 * direction, loc + t1 * direction
-    if np.linalg.norm(p1 - p0) == 0:
-        e.fail("has zero length")
-    return Line(id=e.index, p0=p0, p1=p1)
+    return Line(id=e.index, p0=p0, p1=p1) if np.any(p0 != p1) else None
 
 
 def _conic(e: _Entry) -> Ellipse:
@@ -233,6 +232,7 @@ def _polyline(e: _Entry, mesh_vertices) -> BezierChain:
 
 def features_curves(curves: list[dict], tolerance: float, path=None, mesh_vertices=None) -> list[Curve]:
     """Curve primitives (CAD frame) with ABC's ``sharp`` flag; ``seam`` is unknown here (False).
+    Zero-length lines are left out (ids need not be contiguous).
 
     ``tolerance`` (CAD units) bounds the Bezier conversion of B-splines. ``mesh_vertices`` (V, 3)
     are the ABC OBJ's vertices, used only for curves of no analytic type.
@@ -252,5 +252,6 @@ def features_curves(curves: list[dict], tolerance: float, path=None, mesh_vertic
             c = _polyline(e, mesh_vertices)
         else:
             e.fail(f"'type' must be a curve type name, got {kind!r}")
-        out.append(replace(c, sharp=sharp[i], seam=False))
+        if c is not None:
+            out.append(replace(c, sharp=sharp[i], seam=False))
     return out

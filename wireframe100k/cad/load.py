@@ -113,6 +113,10 @@ def _load_step(spec: ModelSpec, step_path: Path, cad: CadConfig, clock: _Clock, 
     side = _side(box)
     edges = brep.unique_edges(shape)
     curves = [brep.edge_curve(i, e, cad.bezier_tolerance * side) for i, e in edges]
+    # A line edge whose ends coincide (a sliver below the modeller's tolerance) is no curve.
+    keep = [not (c.type == "line" and np.array_equal(c.p0, c.p1)) for c in curves]
+    edges = [e for e, k in zip(edges, keep) if k]
+    curves = [c for c, k in zip(curves, keep) if k]
     flags = brep.edge_flags(shape, edges, cad.sharp_angle_deg)
     sharp = _abc_sharp(spec, shape, edges, cad, brep)
     sharp_source = "geometry"
