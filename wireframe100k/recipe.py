@@ -182,8 +182,9 @@ class MaskConfig(_Section):
                                               "this share of mask pixels near a depth/normal discontinuity")
     qa_max_undrawn_share: float = Field(default=0.02, ge=0, le=1, description="label QA fails above this "
                                         "share of visible sharp-curve length without mask pixels")
-    qa_max_reprojection: float = Field(default=0.005, gt=0, description="label QA fails above this median "
-                                       "distance of lifted mask pixels to their curve, fraction of object size")
+    qa_max_reprojection_px: float = Field(default=1.25, gt=0, description="label QA fails above this median "
+                                          "distance of lifted mask pixels to their curve, in pixel footprints "
+                                          "(z / f); about 0.42 * width_px by construction")
 
 
 class ShardConfig(_Section):

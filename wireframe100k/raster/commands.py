@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 
 from ..errors import MaskError
@@ -21,7 +20,7 @@ def register(sub) -> None:
                                     "manifest recipe, else the defaults)")
     p.add_argument("--min-discontinuity-share", type=float, help="fail below (default: recipe)")
     p.add_argument("--max-undrawn-share", type=float, help="fail above (default: recipe)")
-    p.add_argument("--max-reprojection", type=float, help="fail above, fraction of object size")
+    p.add_argument("--max-reprojection-px", type=float, help="fail above, pixel footprints")
     p.set_defaults(func=cmd_qa)
 
     p = sub.add_parser("show", help="contact sheet of one model: views with curve masks, 3D curves",
@@ -48,7 +47,7 @@ def _mask_config(args, source: Path):
         cfg = MaskConfig()
     update = {k: v for k, v in (("qa_min_discontinuity_share", args.min_discontinuity_share),
                                 ("qa_max_undrawn_share", args.max_undrawn_share),
-                                ("qa_max_reprojection", args.max_reprojection)) if v is not None}
+                                ("qa_max_reprojection_px", args.max_reprojection_px)) if v is not None}
     return MaskConfig.model_validate({**cfg.model_dump(), **update}) if update else cfg
 
 
@@ -69,35 +68,26 @@ def _qa_sources(source: Path):
     return iter_models(str(source))
 
 
-def _json_safe(x):
-    if isinstance(x, float) and not math.isfinite(x):
-        return None
-    if isinstance(x, dict):
-        return {k: _json_safe(v) for k, v in x.items()}
-    if isinstance(x, list):
-        return [_json_safe(v) for v in x]
-    return x
-
-
 def cmd_qa(args) -> int:
     from .. import layout
-    from .qa import format_summary, qa_model, summarize
+    from .qa import format_figure, format_summary, qa_model, summarize
 
     source = Path(args.dir)
     if not source.exists():
         raise MaskError("no such file or folder", path=source)
     cfg = _mask_config(args, source)
     models = []
-    print(f"{'model':<24}{'views':>6}{'pixels':>10}{'disc.share':>12}{'undrawn':>10}{'reproj':>10}{'1-view':>8}")
+    print(f"{'model':<24}{'views':>6}{'pixels':>10}{'disc.share':>12}{'undrawn':>10}{'reproj px':>10}"
+          f"{'1-view':>8}")
     for src in _qa_sources(source):
         m = qa_model(src, cfg)
         models.append(m)
         print(f"{m['model_id']:<24}{m['views']:>6}{m['pixels']:>10}{m['discontinuity_share']:>12.4f}"
-              f"{m['undrawn_share']:>10.4f}{m['reprojection_median_rel']:>10.5f}{len(m['single_view_curves']):>8}")
+              f"{m['undrawn_share']:>10.4f}{format_figure(m['reprojection_median_px'], 3)}{len(m['single_view_curves']):>8}")
     summary = summarize(models, cfg)
     print(format_summary(summary))
     if args.json:
-        layout.write_json(args.json, _json_safe({"summary": summary, "models": models}))
+        layout.write_json(args.json, {"summary": summary, "models": models})
     return 1 if summary["problems"] else 0
 
 

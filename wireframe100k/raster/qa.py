@@ -80,7 +80,8 @@ def discontinuity_map(depth, camera: Camera, depth_jump: float = 0.02, crease_de
 
 
 def discontinuity_share(yx: np.ndarray, disc: np.ndarray, width_px: float) -> tuple[float, int]:
-    """(share of the pixels ``yx`` (N, 2) within width_px / 2 + 1 px of ``disc``, N)."""
+    """(share of the pixels ``yx`` (N, 2) within width_px / 2 + 1 px of ``disc``, N); the share is
+    1.0 when there are no pixels (nothing misplaced)."""
     if len(yx) == 0:
         return 1.0, 0
     dist = cv2.distanceTransform(np.where(disc, 0, 255).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
@@ -95,8 +96,10 @@ def reprojection_error(yx: np.ndarray, ids: np.ndarray, depth, camera: Camera, c
     ``yx`` (N, 2), ``ids`` (N,) curve pixels; ``curves`` a ``CurvesDocument``, sequence of curves or
     ``PreparedCurves``; ``spacing`` (m) of the dense curve samples distances are measured to
     (default 1e-4 of the curves' bounding-box size, so the sampling error is below 5e-5 of it).
-    Returns ``pixels`` (lifted), ``no_depth`` (pixels on background), ``median``, ``p90`` (m), and
-    ``median_rel`` (``median`` / size of the curves' bounding box); NaN figures when nothing lifts.
+    Returns ``pixels`` (lifted), ``no_depth`` (pixels on background), ``median``, ``p90`` (m),
+    ``median_rel`` (``median`` / size of the curves' bounding box), and ``median_px`` (the median
+    of each error over its pixel's footprint z / f: resolution-independent, about 0.5 for masks of
+    width 2 on surfaces seen face-on); NaN figures when nothing lifts.
     """
     from scipy.spatial import cKDTree
 
@@ -119,9 +122,12 @@ def reprojection_error(yx: np.ndarray, ids: np.ndarray, depth, camera: Camera, c
         world = pixels_to_world(yx[sel][:, ::-1], z[sel], camera.K, camera.w2c)
         err[sel] = cKDTree(pts).query(world)[0]
     e = err[on]
-    med = float(np.median(e)) if len(e) else float("nan")
+    nan = float("nan")
+    med = float(np.median(e)) if len(e) else nan
+    f = math.sqrt(camera.K[0, 0] * camera.K[1, 1])
     return {"pixels": int(on.sum()), "no_depth": int((~on).sum()), "median": med,
-            "p90": float(np.percentile(e, 90)) if len(e) else float("nan"), "median_rel": med / size}
+            "p90": float(np.percentile(e, 90)) if len(e) else nan, "median_rel": med / size,
+            "median_px": float(np.median(e * f / z[on])) if len(e) else nan}
 
 
 def undrawn_length(prepared: PreparedCurves, camera: Camera, depth, yx, ids, cfg: MaskConfig,
@@ -155,7 +161,8 @@ def undrawn_length(prepared: PreparedCurves, camera: Camera, depth, yx, ids, cfg
 def qa_view(prepared: PreparedCurves, camera: Camera, depth, yx, ids, cfg: MaskConfig,
             where: str = "depth") -> dict:
     """QA figures of one view (JSON-able): ``pixels``, ``curves``, ``discontinuity_share``,
-    ``undrawn_m``, ``visible_m``, ``undrawn_share``, ``reprojection_median_rel``."""
+    ``undrawn_m``, ``visible_m``, ``undrawn_share``, ``reprojection_median_px`` and
+    ``reprojection_median_rel`` (see ``reprojection_error``)."""
     depth = np.asarray(depth, dtype=np.float32)
     disc = discontinuity_map(depth, camera, cfg.qa_depth_jump, cfg.qa_crease_deg)
     share, n = discontinuity_share(yx, disc, cfg.width_px)
@@ -164,10 +171,18 @@ def qa_view(prepared: PreparedCurves, camera: Camera, depth, yx, ids, cfg: MaskC
     return {"pixels": n, "curves": int(len(np.unique(ids))), "discontinuity_share": share,
             "undrawn_m": undrawn, "visible_m": visible,
             "undrawn_share": undrawn / visible if visible > 0 else 0.0,
-            "reprojection_median_rel": rep["median_rel"]}
+            # None, not NaN, where no pixel lifts: the figures go into JSON records
+            **{f"reprojection_median_{k}": rep[f"median_{k}"] if math.isfinite(rep[f"median_{k}"]) else None
+               for k in ("px", "rel")}}
 
 
 # --- per model ---------------------------------------------------------------------------------
+
+def _median(values) -> float | None:
+    """Median of the figures that are not None (None if there are none)."""
+    known = [v for v in values if v is not None]
+    return float(np.median(known)) if known else None
+
 
 def _model_views(source):
     """(model_id, curves document, iterator of (index, camera, depth, yx, ids, visible))."""
@@ -196,7 +211,7 @@ def _model_views(source):
 def qa_model(source, cfg: MaskConfig | None = None) -> dict:
     """QA figures of one model: a model folder (path) or a decoded ``ModelData``. JSON-able:
     ``model_id``, ``views``, ``pixels``, ``discontinuity_share`` (pixel-weighted), ``undrawn_share``
-    (length-weighted), ``reprojection_median_rel`` (median of the views'), ``single_view_curves``
+    (length-weighted), ``reprojection_median_px`` and ``_rel`` (medians of the views'), ``single_view_curves``
     (ids seen in exactly one view), ``curves_seen``, ``per_view`` (``qa_view`` figures + ``index``),
     ``worst_views`` (lowest discontinuity share first)."""
     cfg = MaskConfig() if cfg is None else cfg
@@ -210,14 +225,13 @@ def qa_model(source, cfg: MaskConfig | None = None) -> dict:
             seen[int(cid)] = seen.get(int(cid), 0) + 1
     px = sum(v["pixels"] for v in per_view)
     vis_m = sum(v["visible_m"] for v in per_view)
-    reps = [v["reprojection_median_rel"] for v in per_view if np.isfinite(v["reprojection_median_rel"])]
     worst = sorted(per_view, key=lambda v: (v["discontinuity_share"], -v["undrawn_share"]))[:_WORST]
     return {
         "model_id": model_id, "views": len(per_view), "pixels": int(px),
         "discontinuity_share": (sum(v["discontinuity_share"] * v["pixels"] for v in per_view) / px
                                 if px else 1.0),
         "undrawn_share": sum(v["undrawn_m"] for v in per_view) / vis_m if vis_m > 0 else 0.0,
-        "reprojection_median_rel": float(np.median(reps)) if reps else float("nan"),
+        **{k: _median([v[k] for v in per_view]) for k in ("reprojection_median_px", "reprojection_median_rel")},
         "single_view_curves": sorted(c for c, n in seen.items() if n == 1),
         "curves_seen": len(seen),
         "per_view": per_view,
@@ -230,7 +244,7 @@ def qa_model(source, cfg: MaskConfig | None = None) -> dict:
 
 def summarize(models: Iterable[dict], cfg: MaskConfig | None = None) -> dict:
     """Split figures from ``qa_model`` dicts, and ``problems``: one line per threshold of ``cfg``
-    (``qa_min_discontinuity_share``, ``qa_max_undrawn_share``, ``qa_max_reprojection``) that the
+    (``qa_min_discontinuity_share``, ``qa_max_undrawn_share``, ``qa_max_reprojection_px``) that the
     split's aggregate fails. Aggregates: pixel-weighted discontinuity share, length-weighted
     undrawn share (from the views' metres), median of the models' reprojection medians."""
     cfg = MaskConfig() if cfg is None else cfg
@@ -238,7 +252,6 @@ def summarize(models: Iterable[dict], cfg: MaskConfig | None = None) -> dict:
     px = sum(m["pixels"] for m in models)
     vis = sum(v["visible_m"] for m in models for v in m["per_view"])
     undrawn = sum(v["undrawn_m"] for m in models for v in m["per_view"])
-    reps = [m["reprojection_median_rel"] for m in models if np.isfinite(m["reprojection_median_rel"])]
     views = [{"model_id": m["model_id"], "index": v["index"], "discontinuity_share": v["discontinuity_share"],
               "undrawn_share": v["undrawn_share"], "pixels": v["pixels"]}
              for m in models for v in m["per_view"]]
@@ -247,13 +260,13 @@ def summarize(models: Iterable[dict], cfg: MaskConfig | None = None) -> dict:
         "discontinuity_share": (sum(m["discontinuity_share"] * m["pixels"] for m in models) / px
                                 if px else 1.0),
         "undrawn_share": undrawn / vis if vis > 0 else 0.0,
-        "reprojection_median_rel": float(np.median(reps)) if reps else float("nan"),
+        **{k: _median([m[k] for m in models]) for k in ("reprojection_median_px", "reprojection_median_rel")},
         "single_view_curves": sum(len(m["single_view_curves"]) for m in models),
         "curves_seen": sum(m["curves_seen"] for m in models),
         "worst_views": sorted(views, key=lambda v: (v["discontinuity_share"], -v["undrawn_share"]))[:_WORST],
         "thresholds": {"min_discontinuity_share": cfg.qa_min_discontinuity_share,
                        "max_undrawn_share": cfg.qa_max_undrawn_share,
-                       "max_reprojection": cfg.qa_max_reprojection},
+                       "max_reprojection_px": cfg.qa_max_reprojection_px},
     }
     problems = []
     if models and out["discontinuity_share"] < cfg.qa_min_discontinuity_share:
@@ -262,11 +275,16 @@ def summarize(models: Iterable[dict], cfg: MaskConfig | None = None) -> dict:
     if out["undrawn_share"] > cfg.qa_max_undrawn_share:
         problems.append(f"undrawn share {out['undrawn_share']:.4f} > {cfg.qa_max_undrawn_share} "
                         "(visible sharp-curve length without mask pixels)")
-    if reps and out["reprojection_median_rel"] > cfg.qa_max_reprojection:
-        problems.append(f"reprojection median {out['reprojection_median_rel']:.4f} > "
-                        f"{cfg.qa_max_reprojection} of object size (mask pixels lifted off their curves)")
+    if out["reprojection_median_px"] is not None and out["reprojection_median_px"] > cfg.qa_max_reprojection_px:
+        problems.append(f"reprojection median {out['reprojection_median_px']:.3f} px > "
+                        f"{cfg.qa_max_reprojection_px} px (mask pixels lifted off their curves)")
     out["problems"] = problems
     return out
+
+
+def format_figure(x: float | None, digits: int) -> str:
+    """A figure right-aligned in 10 characters, '-' for None."""
+    return f"{'-':>10}" if x is None else f"{x:>10.{digits}f}"
 
 
 def format_summary(summary: dict) -> str:
@@ -278,8 +296,9 @@ def format_summary(summary: dict) -> str:
              f">= {s['thresholds']['min_discontinuity_share']}",
              f"  {'visible sharp length undrawn':<34}{s['undrawn_share']:>10.4f}  "
              f"<= {s['thresholds']['max_undrawn_share']}",
-             f"  {'reprojection median / size':<34}{s['reprojection_median_rel']:>10.5f}  "
-             f"<= {s['thresholds']['max_reprojection']}",
+             f"  {'reprojection median, px':<34}{format_figure(s['reprojection_median_px'], 3)}  "
+             f"<= {s['thresholds']['max_reprojection_px']}",
+             f"  {'reprojection median / object size':<34}{format_figure(s['reprojection_median_rel'], 5)}",
              f"  {'curves seen in exactly one view':<34}{s['single_view_curves']:>10d}  "
              f"(of {s['curves_seen']} model-curves seen)"]
     if s["worst_views"]:
