@@ -1,0 +1,60 @@
+"""Every setting of the curve fitting, with its default (one frozen dataclass).
+
+Distances marked ``_px`` are in *pixel footprints*: the world size of one pixel at the object, i.e.
+the median over all lifted points of z / f (camera depth over focal length, metres). Expressing the
+thresholds this way makes them independent of resolution, focal length and camera distance; at the
+default 512 px, 40 deg field of view and 1.5-3.5 m it is 2-5 mm.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, replace
+
+
+@dataclass(frozen=True)
+class FitSettings:
+    # --- lifting (fit.lift) -----------------------------------------------------------------
+    use_fg: bool = False                # lift only object (fg) pixels, not ground ones next to it
+    depth_window_px: int = 1            # radius (pixels) of the nearest-surface window
+    depth_jump_px: float = 3.0          # a lift deeper than the window's nearest surface by more
+    depth_jump_m: float = 2e-3          # than this many footprints + metres is behind an edge
+    consistency_px: float = 3.0         # pixels: a lift projected this near the instance in another view agrees
+    min_view_keep: float = 0.5          # a view keeping fewer of an instance's lifts is dropped for it
+    voxel_px: float = 1.0               # lifts are averaged on a voxel grid of this size
+    min_points: int = 12                # instances with fewer voxel points are not fitted
+    # --- initialisation (fit.init) ----------------------------------------------------------
+    ransac_iterations: int = 200
+    inlier_px: float = 2.0              # RANSAC inlier distance
+    max_bezier_segments: int = 4
+    closed_gap_deg: float = 30.0        # an ellipse whose points leave no larger gap is closed
+    type_noise_px: float = 1.5          # noise floor of the type selection (BIC with a floored MSE)
+    circle_tolerance: float = 0.03      # an ellipse with (a - b) / a below this becomes a circle
+    # --- joint refinement (fit.refine) ------------------------------------------------------
+    iterations: int = 300
+    lr: float = 1e-3                    # Adam, on parameters in metres (and radians for arcs)
+    samples_per_curve: int = 64         # polyline vertices per curve in the losses
+    max_points_per_curve: int = 512    # 3D targets per curve (voxel points, evenly subsampled)
+    max_pixels_per_view: int = 128      # 2D targets per curve and view (evenly subsampled)
+    robust_px: float = 2.0              # pseudo-Huber scale of every distance term
+    w_points: float = 1.0               # 3D: lifted points -> curve
+    w_cover: float = 1.0                # 3D: curve -> lifted points
+    w_mask: float = 1.0                 # 2D: mask pixels -> projected curve
+    w_mask_cover: float = 0.5           # 2D: visible projected curve -> mask pixels
+    assign_every: int = 4               # iterations between nearest-neighbour assignments (no grad)
+    visibility_every: int = 10          # iterations between visibility updates of curve samples
+    visibility_tolerance_px: float = 3.0  # a curve vertex this many footprints behind the surface is visible
+    w_snap: float = 1.0                 # endpoint snapping
+    snap_px: float = 5.0                # endpoints of different curves closer than this snap
+    w_manhattan: float = 0.5            # conditional Manhattan term
+    manhattan_deg: float = 5.0          # directions within this of parallel / orthogonal
+    manhattan_world_axes: bool = True   # the world axes take part as fixed directions
+    snap_final: bool = True             # merge snapped line / Bezier endpoints exactly at the end
+    # --- instances ---------------------------------------------------------------------------
+    min_score: float = 0.0              # predicted instances scored below this are not fitted
+    seed: int = 0                       # RANSAC stream: recipe.model_rng(seed, model_id, "fit")
+
+    def with_(self, **kw) -> "FitSettings":
+        return replace(self, **kw)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
