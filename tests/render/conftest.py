@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import importlib.util
+from pathlib import Path
+
 import numpy as np
 import pytest
 import trimesh
@@ -45,4 +48,14 @@ def box_ply(tmp_path_factory):
     return path
 
 
-from scene.conftest import asset_cache, write_asset_cache  # noqa: E402,F401  shared fixture
+def _scene_conftest():
+    """tests/scene/conftest.py by path (it writes asset caches), whatever the test packages are."""
+    spec = importlib.util.spec_from_file_location("_scene_conftest", Path(__file__).parents[1] / "scene" / "conftest.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture
+def asset_cache(tmp_path):
+    return _scene_conftest().write_asset_cache(tmp_path / "assets")

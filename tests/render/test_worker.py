@@ -31,7 +31,7 @@ def test_outputs_timings_and_byte_identical_rerender(worker, box_ply, tmp_path):
     recipe = tiny_recipe()
     scene = sample_scene(recipe, "box", trimesh.load(box_ply).bounds)
     a = worker.render(box_ply, scene, tmp_path / "a")
-    b = worker.render(box_ply, scene, tmp_path / "b")
+    worker.render(box_ply, scene, tmp_path / "b")
     expected = sorted([layout.view_name(i, s) for i in range(3) for s in VIEW_FILES] + ["scene.json"])
     assert _final_files(tmp_path / "a") == expected  # and no temporaries
     for key in ("scene_build", "cycles", "cycles_sync", "cycles_render", "write", "total"):

@@ -12,6 +12,7 @@ whose last lines are quoted when a child dies.
 from __future__ import annotations
 
 import importlib.util
+import itertools
 import logging
 import multiprocessing as mp
 import os
@@ -27,6 +28,7 @@ from ..errors import RenderError, WireframeError
 
 log = logging.getLogger(__name__)
 
+_WORKER_IDS = itertools.count()
 START_TIMEOUT_S = 300.0  # importing bpy on a cold, busy machine can take a while
 LOG_TAIL_LINES = 15
 
@@ -59,7 +61,7 @@ def _drop_blender_script_paths() -> None:
 def _serve(conn, device: str, threads: int, log_path: str) -> None:
     """Child main loop: ("render", kwargs) -> ("ok", timings) | ("error", WireframeError)."""
     _drop_blender_script_paths()
-    fd = os.open(log_path, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
+    fd = os.open(log_path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)  # this child's log only
     os.dup2(fd, 1)
     os.dup2(fd, 2)
     scratch = tempfile.mkdtemp(prefix="wf100k-render-", dir=_scratch_root())
@@ -72,7 +74,7 @@ def _serve(conn, device: str, threads: int, log_path: str) -> None:
             conn.send(("error", RenderError(f"cannot import Blender (bpy) in the render worker: "
                                             f"{type(e).__name__}: {e}")))
             return
-        conn.send(("ready", {"pid": os.getpid(), "blender": bpy.app.version_string}))
+        conn.send(("ready", {"pid": os.getpid(), "blender": bpy.app.version_string, "scratch": scratch}))
         while True:
             try:
                 kind, payload = conn.recv()
@@ -107,10 +109,12 @@ class RenderWorker:
         self._own_log_dir = log_dir is None
         self.log_dir = Path(tempfile.mkdtemp(prefix="wf100k-render-logs-") if log_dir is None else log_dir)
         self.log_dir.mkdir(parents=True, exist_ok=True)
+        self.log_path = self.log_dir / f"render-worker-{os.getpid()}-{next(_WORKER_IDS)}.log"
         self._proc = None
         self._conn = None
         self._served = 0  # models served by the current child
         self._out_dir = None  # the folder the child is writing into
+        self._scratch = None  # the child's scratch folder (removed here if the child is killed)
         self.children_started = 0
         self.history: list[dict] = []
 
@@ -126,9 +130,6 @@ class RenderWorker:
     def pid(self) -> int | None:
         return self._proc.pid if self._proc is not None else None
 
-    @property
-    def log_path(self) -> Path:
-        return self.log_dir / f"render-worker-{os.getpid()}.log"
 
     def _start(self) -> None:
         if importlib.util.find_spec("bpy") is None:
@@ -146,6 +147,7 @@ class RenderWorker:
         if kind != "ready":
             self._stop(kill=True)
             raise payload
+        self._scratch = payload["scratch"]
         log.debug("render worker pid %s ready (Blender %s)", payload["pid"], payload["blender"])
 
     def _stop(self, kill: bool = False) -> None:
@@ -163,6 +165,9 @@ class RenderWorker:
             proc.kill()
             proc.join(10)
         conn.close()
+        if self._scratch is not None:  # a child that exits cleanly removes it itself
+            shutil.rmtree(self._scratch, ignore_errors=True)
+            self._scratch = None
 
     def close(self) -> None:
         """Stop the child (if any) and remove the log folder this worker made."""

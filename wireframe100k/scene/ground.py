@@ -13,13 +13,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .colors import random_color
+from .draws import random_color, uniform as _u
 
 PROCEDURAL_KINDS = ("checker", "tiles", "noise", "voronoi")
-
-
-def _u(rng, lo_hi, nd: int = 6) -> float:
-    return round(float(rng.uniform(*lo_hi)), nd)
 
 
 def sample_ground(cfg, textures, rng: np.random.Generator) -> dict:

@@ -21,9 +21,7 @@ import math
 
 import numpy as np
 
-
-def _u(rng, lo_hi, nd: int = 6) -> float:
-    return round(float(rng.uniform(*lo_hi)), nd)
+from .draws import uniform as _u
 
 
 def _tint(cfg, rng, amount) -> dict:

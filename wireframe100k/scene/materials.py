@@ -21,11 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .colors import random_color
-
-
-def _u(rng, lo_hi, nd: int = 6) -> float:
-    return round(float(rng.uniform(*lo_hi)), nd)
+from .draws import random_color, uniform as _u
 
 
 def _rotation(rng) -> list[float]:

@@ -1,5 +1,6 @@
-"""Colour draws for materials and ground: random HSV colours as linear Rec.709 RGB (Blender's
-scene-linear working space), so what ``scene.json`` records is what the shader gets."""
+"""Small random draws shared by the scene samplers: rounded uniform values, and random HSV colours
+as linear Rec.709 RGB (Blender's scene-linear working space), so what ``scene.json`` records is
+what the shader gets."""
 
 from __future__ import annotations
 
@@ -20,3 +21,8 @@ def random_color(rng: np.random.Generator, saturation=(0.0, 1.0), value=(0.0, 1.
     h, s, v = rng.uniform(*hue), rng.uniform(*saturation), rng.uniform(*value)
     rgb = srgb_to_linear(colorsys.hsv_to_rgb(h % 1.0, s, v))
     return [round(float(x), 6) for x in rgb]
+
+
+def uniform(rng: np.random.Generator, lo_hi, nd: int = 6) -> float:
+    """A float uniform in [lo, hi), rounded to ``nd`` decimals (stable JSON across machines)."""
+    return round(float(rng.uniform(*lo_hi)), nd)
