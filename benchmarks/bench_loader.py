@@ -17,6 +17,7 @@ import argparse
 import io
 import json
 import os
+import resource
 import tarfile
 import tempfile
 import time
@@ -42,51 +43,56 @@ def make_build(out: Path, models: int, views: int, size: int, per_shard: int) ->
             "models": models, "views_per_model": views, "size": [size, size], "shards": len(infos)}
 
 
-def ceiling(urls: list[str], repeat: int) -> dict:
-    """Views/s of reading the shards and decoding each view's rgb/fg PNG (cv2.imdecode) and depth
-    EXR (OpenEXR) in a plain loop, nothing else."""
+def _cpu() -> float:
+    """CPU seconds of this process and of its finished children (the DataLoader workers)."""
+    c = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return time.process_time() + c.ru_utime + c.ru_stime
+
+
+def ceiling(urls: list[str]) -> dict:
+    """Reading the shards and decoding each view's rgb/fg PNG (cv2.imdecode) and depth EXR
+    (OpenEXR) in a plain loop, nothing else: {views, wall, cpu} (seconds)."""
     import OpenEXR
 
-    n, t = 0, 0.0
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        for url in urls:
-            with tarfile.open(url, mode="r|") as tar:
-                for info in tar:
-                    name = info.name
-                    data = tar.extractfile(info).read()
-                    if name.endswith(".rgb.png"):
-                        cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
-                        n += 1
-                    elif name.endswith(".fg.png"):
-                        cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_GRAYSCALE)
-                    elif name.endswith(".depth.exr"):
-                        with OpenEXR.File(io.BytesIO(data)) as f:
-                            f.channels()["Z"].pixels
-        t += time.perf_counter() - t0
-    return {"views": n, "seconds": round(t, 3), "views_per_s": round(n / t, 1)}
+    n = 0
+    t0, c0 = time.perf_counter(), _cpu()
+    for url in urls:
+        with tarfile.open(url, mode="r|") as tar:
+            for info in tar:
+                name = info.name
+                data = tar.extractfile(info).read()
+                if name.endswith(".rgb.png"):
+                    cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+                    n += 1
+                elif name.endswith(".fg.png"):
+                    cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_GRAYSCALE)
+                elif name.endswith(".depth.exr"):
+                    with OpenEXR.File(io.BytesIO(data)) as f:
+                        f.channels()["Z"].pixels
+    return {"views": n, "wall": time.perf_counter() - t0, "cpu": _cpu() - c0}
 
 
-def loader_rate(split: str, workers: int, masks: str, views, epochs: int) -> dict:
+def loader(split: str, workers: int, masks: str, epoch: int) -> dict:
+    """One epoch of ``Wireframe100K`` (views 2-12) through a DataLoader: wall-clock rate after
+    the first sample (worker start-up excluded), and CPU seconds of everything (main process and
+    workers, start-up included) for all views."""
     import torch
 
     from wireframe100k.data import Wireframe100K
 
-    ds = Wireframe100K(split, views=views, seed=0, masks=masks)
+    ds = Wireframe100K(split, views=(2, 12), seed=0, masks=masks)
+    ds.set_epoch(epoch)
     dl = torch.utils.data.DataLoader(ds, batch_size=None, num_workers=workers,
-                                     persistent_workers=False, prefetch_factor=4 if workers else None)
-    n, t = 0, 0.0
-    for epoch in range(epochs):
-        ds.set_epoch(epoch)
-        it = iter(dl)
-        first = next(it)  # worker start-up is not throughput
-        t0 = time.perf_counter()
-        for s in it:
-            n += len(s["view_ids"])
-        t += time.perf_counter() - t0
-        del first
-    return {"workers": workers, "masks": masks, "views": n, "seconds": round(t, 3),
-            "views_per_s": round(n / t, 1), "views_per_s_per_worker": round(n / t / max(1, workers), 1)}
+                                     prefetch_factor=4 if workers else None)
+    c0 = _cpu()
+    it = iter(dl)
+    total = len(next(it)["view_ids"])
+    n, t0 = 0, time.perf_counter()
+    for s in it:
+        n += len(s["view_ids"])
+    wall = time.perf_counter() - t0
+    del it, s  # joins the workers, so their CPU time is counted
+    return {"views": n, "wall": wall, "all_views": total + n, "cpu": _cpu() - c0}
 
 
 def main() -> None:
@@ -95,7 +101,8 @@ def main() -> None:
     ap.add_argument("--models", type=int, default=12)
     ap.add_argument("--views", type=int, default=24, help="views per synthetic model")
     ap.add_argument("--size", type=int, default=512)
-    ap.add_argument("--epochs", type=int, default=2)
+    ap.add_argument("--rounds", type=int, default=3,
+                    help="interleaved repetitions; the best rate of each is reported (shared machines are noisy)")
     args = ap.parse_args()
 
     from wireframe100k.data import shard_urls
@@ -109,18 +116,31 @@ def main() -> None:
             build["build_seconds"] = round(time.perf_counter() - t0, 1)
             split = str(Path(tmp) / "split")
         urls = shard_urls(split)
-        result = {"build": build, "cpu_count": os.cpu_count(),
-                  "ceiling_1core": ceiling(urls, args.epochs), "loader": []}
-        for masks in ("dense", "sparse"):
-            for workers in (1, 2):
-                result["loader"].append(loader_rate(split, workers, masks, (2, 12), args.epochs))
-        ceil = result["ceiling_1core"]["views_per_s"]
-        for r in result["loader"]:
-            r["fraction_of_ceiling_per_worker"] = round(r["views_per_s_per_worker"] / ceil, 3)
-        one = [r for r in result["loader"] if r["workers"] == 1]
+        configs = [(w, m) for m in ("dense", "sparse") for w in (0, 1, 2)]
+        runs: dict = {"ceiling": []}
+        for r in range(args.rounds):
+            runs["ceiling"].append(ceiling(urls))
+            for w, m in configs:
+                runs.setdefault((w, m), []).append(loader(split, w, m, epoch=r))
+        ceil_wall = max(x["views"] / x["wall"] for x in runs["ceiling"])
+        ceil_cpu = max(x["views"] / x["cpu"] for x in runs["ceiling"])
+        result = {"build": build, "cpu_count": os.cpu_count(), "load_average": os.getloadavg(),
+                  "rounds": args.rounds,
+                  "note": "best of the rounds; per_cpu_s = views per CPU-second of every process "
+                          "involved (robust to other load on the machine)",
+                  "ceiling_1core": {"views_per_s": round(ceil_wall, 1), "views_per_cpu_s": round(ceil_cpu, 1)},
+                  "loader": []}
+        for w, m in configs:
+            wall = max(x["views"] / x["wall"] for x in runs[(w, m)])
+            cpu = max(x["all_views"] / x["cpu"] for x in runs[(w, m)])
+            result["loader"].append({
+                "workers": w, "masks": m, "views_per_s": round(wall, 1),
+                "views_per_s_per_worker": round(wall / max(1, w), 1),
+                "views_per_cpu_s": round(cpu, 1), "fraction_of_ceiling_per_cpu_s": round(cpu / ceil_cpu, 3)})
+        one = [x for x in result["loader"] if x["workers"] == 1]
         result["goals"] = {
-            "views_per_s_per_core>=100": all(r["views_per_s"] >= 100 for r in one),
-            "fraction_of_ceiling>=0.8": all(r["fraction_of_ceiling_per_worker"] >= 0.8 for r in one),
+            "views_per_cpu_s>=100": {x["masks"]: x["views_per_cpu_s"] >= 100 for x in one},
+            "fraction_of_ceiling>=0.8": {x["masks"]: x["fraction_of_ceiling_per_cpu_s"] >= 0.8 for x in one},
         }
     print(json.dumps(result, indent=1))
 

@@ -265,3 +265,19 @@ def test_skip_goes_on_with_a_warning(built, damaged):
     msgs = [str(w.message) for w in rec]
     assert any("shard-000001.tar" in m and f"{ids[3]}.curves.json" in m for m in msgs)
     assert any("shard-000003.tar" in m and "truncated" in m for m in msgs)
+
+
+def test_uint8_images_and_resampling(built):
+    f32 = next(iter(Wireframe100K(built["split"], view_ids=[0, 2], shuffle=False)))
+    u8 = next(iter(Wireframe100K(built["split"], view_ids=[0, 2], shuffle=False, image_dtype="uint8")))
+    assert u8["images"].dtype == torch.uint8
+    assert torch.equal(u8["images"], (f32["images"] * 255).round().to(torch.uint8))
+
+    def stream(rank):
+        ds = Wireframe100K(built["split"], views=2, seed=4, masks="sparse", resample=True, epoch_length=7,
+                           rank=rank, world_size=2)
+        return [s["model_id"] for s in ds]
+
+    a = stream(0)
+    assert len(a) == 7 and set(a) <= set(built["ids"])
+    assert a == stream(0) and a != stream(1)  # seeded, and each rank draws its own shards

@@ -123,6 +123,34 @@ def test_truncated_shard_names_shard_and_member(built, store):
         assert got == [first], (cut, got)
 
 
+def test_corrupt_header_keeps_the_models_before_it(built, store):
+    data = bytearray((built["split"] / "shard-000000.tar").read_bytes())
+    first, second = built["ids"][:2]
+    at = data.index(f"{second}.v001.fg.png".encode())
+    data[at:at + 4] = b"XXXX"  # the name changes, the checksum no longer matches
+    url = store("bad.tar", bytes(data))
+    got = []
+    with pytest.raises(DataError, match="corrupt") as e:
+        for m in iter_models(url):
+            got.append(m.model_id)
+    assert url in str(e.value) and got == [first]
+
+
+def test_tars_of_other_formats_are_read_too(built, tmp_path):
+    """A shard repacked by another tool (here pax headers) is read through tarfile."""
+    import tarfile
+
+    src = built["split"] / "shard-000001.tar"
+    out = tmp_path / "pax.tar"
+    with tarfile.open(src) as a, tarfile.open(out, "w", format=tarfile.PAX_FORMAT) as b:
+        for info in a.getmembers():
+            info.pax_headers = {"comment": "repacked"}
+            b.addfile(info, a.extractfile(info))
+    assert [m.model_id for m in iter_models(out)] == list_model_ids(src)
+    for m in iter_models(out):
+        assert_matches_folder(m, built["models"][m.model_id], built["docs"][m.model_id], built["n_views"])
+
+
 def test_corrupt_member_names_shard_and_member(built, tmp_path):
     data = bytearray((built["split"] / "shard-000000.tar").read_bytes())
     member = f"{built['ids'][1]}.v002.depth.exr"

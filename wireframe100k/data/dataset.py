@@ -53,13 +53,16 @@ class Wireframe100K(IterableDataset):
     ``view_ids``: an explicit list of view indices instead (evaluation). ``size``: output (H, W);
     ``augment``: an ``Augment`` (random scale / crop / blur per view) or None. ``masks``:
     "dense" (``curve_masks`` (V, Q, H, W) bool) or "sparse" (only ``curve_pixels`` (N, 4) rows
-    v, q, y, x). ``curve_points``: P, points per curve. ``shuffle``: shard order and a buffer of
-    ``shuffle_buffer`` models. ``rank`` / ``world_size``: this process's share (default from
-    ``torch.distributed``). ``on_error``: "raise" or "skip".
+    v, q, y, x). ``image_dtype``: "float32" ([0, 1]) or "uint8" (0-255: a quarter of the bytes
+    to move; divide on the GPU). ``curve_points``: P, points per curve. ``shuffle``: shard
+    order and a buffer of ``shuffle_buffer`` models. ``resample``: draw shards with replacement
+    (endless unless ``epoch_length`` samples). ``rank`` / ``world_size``: this process's share
+    (default from ``torch.distributed``). ``on_error``: "raise" or "skip" (warn and go on).
     """
 
     def __init__(self, source, views=(2, 12), seed: int = 0, *, view_ids: Sequence[int] | None = None,
                  size: tuple[int, int] | None = None, augment: Augment | None = None, masks: str = "dense",
+                 image_dtype: str = "float32",
                  curve_points: int = 64, shuffle: bool = True, shuffle_buffer: int = 4,
                  resample: bool = False, epoch_length: int | None = None,
                  rank: int | None = None, world_size: int | None = None, on_error: str = "raise"):
@@ -82,6 +85,9 @@ class Wireframe100K(IterableDataset):
                              f"got {rank}, {world_size}")
         self.views, self.view_ids, self.seed = views, None if view_ids is None else list(view_ids), seed
         self.size, self.augment, self.masks, self.curve_points = size, augment, masks, curve_points
+        if image_dtype not in ("float32", "uint8"):
+            raise ValueError(f"image_dtype must be 'float32' or 'uint8', got {image_dtype!r}")
+        self.image_dtype = image_dtype
         self.shuffle, self.shuffle_buffer = shuffle, shuffle_buffer
         self.resample, self.epoch_length = resample, epoch_length
         self.rank, self.world_size, self.on_error = rank, world_size, on_error
@@ -150,15 +156,16 @@ class Wireframe100K(IterableDataset):
             tensors: dict = {}
             in_worker = get_worker_info() is not None
 
-            def alloc(spec):
+            def alloc(spec, zero):  # a fresh shared block is all zeros already
                 tensors.update(new_tensors({k: (shape, _torch_dtype(dt)) for k, (shape, dt) in spec.items()}))
                 return {k: t.numpy() for k, t in tensors.items()}
 
             try:
-                model = decode_model(key, files, views=chosen, where=url)
+                model = decode_model(key, files, views=chosen, where=url, lazy_images=True)
                 sample = make_sample(model, size=self.size, augment=self.augment, rng=rng,
                                      n_curve_points=self.curve_points, masks=self.masks,
-                                     **({"alloc": alloc, "zeroed": True} if in_worker else {}))
+                                     image_dtype=self.image_dtype,
+                                     **({"alloc": alloc} if in_worker else {}))
             except DataError as e:
                 self._fail(e if e.path else DataError(e.message, path=url))
                 continue

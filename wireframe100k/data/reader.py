@@ -59,7 +59,7 @@ class ModelData:
     model_id: str
     curves: CurvesDocument
     scene: dict
-    views: list[ViewData]
+    views: list  # of ViewData (or LazyViewData)
     extra: dict[str, bytes] = field(default_factory=dict)
 
 
@@ -116,35 +116,63 @@ def _visible(d: dict) -> dict[int, int]:
     return {int(k): int(v) for k, v in d.get("visible", {}).items()}
 
 
-def decode_view(dec: _Decoder, i: int) -> ViewData:
+_IMAGES = {"rgb": ("rgb.png", lambda d: layout.decode_png(d, 3)),
+           "depth": ("depth.exr", layout.decode_depth_exr),
+           "fg": ("fg.png", lambda d: layout.decode_png(d, 1) > 127)}
+
+
+def _decode_image(dec: _Decoder, i: int, kind: str, camera: Camera) -> np.ndarray:
+    suffix, fn = _IMAGES[kind]
+    arr = dec.decode(layout.view_name(i, suffix), fn)
+    if arr.shape[:2] != (camera.height, camera.width):
+        raise dec.fail(layout.view_name(i, suffix), f"image is {arr.shape[1]}x{arr.shape[0]} but "
+                       f"view.json says {camera.width}x{camera.height}")
+    return arr
+
+
+def _decode_meta(dec: _Decoder, i: int) -> dict:
+    """The camera, curve pixels and visible counts of view ``i``, checked against each other."""
     meta = dec.decode(layout.view_name(i, "view.json"), json.loads)
     camera = dec.decode(layout.view_name(i, "view.json"), lambda _: Camera.from_dict(meta))
-    rgb = dec.decode(layout.view_name(i, "rgb.png"), lambda d: layout.decode_png(d, 3))
-    depth = dec.decode(layout.view_name(i, "depth.exr"), layout.decode_depth_exr)
-    fg = dec.decode(layout.view_name(i, "fg.png"), lambda d: layout.decode_png(d, 1) > 127)
     yx, ids = dec.decode(layout.view_name(i, "curves.npz"), layout.decode_curve_pixels)
-    shape = (camera.height, camera.width)
-    for name, arr in (("rgb.png", rgb), ("depth.exr", depth), ("fg.png", fg)):
-        if arr.shape[:2] != shape:
-            raise dec.fail(layout.view_name(i, name),
-                           f"image is {arr.shape[1]}x{arr.shape[0]} but view.json says "
-                           f"{camera.width}x{camera.height}")
     if len(yx) and (int(yx[:, 0].max()) >= camera.height or int(yx[:, 1].max()) >= camera.width):
         raise dec.fail(layout.view_name(i, "curves.npz"), "curve pixel outside the image")
-    return ViewData(index=i, rgb=rgb, depth=depth, fg=fg, camera=camera, yx=yx, ids=ids,
-                    visible=_visible(meta))
+    return dict(index=i, camera=camera, yx=yx, ids=ids, visible=_visible(meta))
+
+
+class LazyViewData:
+    """A ``ViewData`` whose ``rgb``, ``depth`` and ``fg`` are decoded from the member bytes on
+    each access and not kept (so a consumer that converts them view by view never holds every
+    decoded image at once); the other fields are decoded up front."""
+
+    def __init__(self, dec: _Decoder, meta: dict):
+        self._dec = dec
+        self.index, self.camera, self.yx, self.ids, self.visible = (
+            meta["index"], meta["camera"], meta["yx"], meta["ids"], meta["visible"])
+
+    rgb = property(lambda self: _decode_image(self._dec, self.index, "rgb", self.camera))
+    depth = property(lambda self: _decode_image(self._dec, self.index, "depth", self.camera))
+    fg = property(lambda self: _decode_image(self._dec, self.index, "fg", self.camera))
+
+
+def decode_view(dec: _Decoder, i: int, lazy_images: bool = False) -> ViewData | LazyViewData:
+    meta = _decode_meta(dec, i)
+    if lazy_images:
+        return LazyViewData(dec, meta)
+    return ViewData(**meta, **{k: _decode_image(dec, i, k, meta["camera"]) for k in _IMAGES})
 
 
 _DECODED = {layout.CURVES_FILE, layout.SCENE_FILE}
 
 
 def decode_model(model_id: str, files: Mapping[str, bytes], *, views: Sequence[int] | None = None,
-                 where: str = "", prefixed: bool = True) -> ModelData:
+                 where: str = "", prefixed: bool = True, lazy_images: bool = False) -> ModelData:
     """Decode one model from ``files`` ({file name without the model-id prefix: bytes}).
 
     ``views``: the view indices to decode (default: all with a ``view.json``), in that order.
     ``where`` (shard or folder) and ``prefixed`` (members named ``<model_id>.<file>``) shape the
-    ``DataError`` raised for a missing or corrupt member.
+    ``DataError`` raised for a missing or corrupt member. ``lazy_images``: views are
+    ``LazyViewData`` (images decoded on access).
     """
     dec = _Decoder(model_id, files, where, prefixed)
     curves = dec.decode(layout.CURVES_FILE, lambda d: CurvesDocument.from_dict(json.loads(d)))
@@ -157,7 +185,7 @@ def decode_model(model_id: str, files: Mapping[str, bytes], *, views: Sequence[i
         if missing:
             raise dec.fail(layout.view_name(missing[0], "view.json"),
                            f"missing (model has views {present})")
-    decoded = [decode_view(dec, int(i)) for i in views]
+    decoded = [decode_view(dec, int(i), lazy_images) for i in views]
     extra = {f: b for f, b in files.items() if f not in _DECODED and view_of(f) is None}
     return ModelData(model_id=model_id, curves=curves, scene=scene, views=decoded, extra=extra)
 
@@ -238,9 +266,9 @@ def iter_shard_members(url: str, select: Callable[[str, list[str]], Iterable[str
         raise DataError(f"truncated or corrupt tar after member {state['last']} ({e})", path=url) from None
 
 
-def _member_key(info: tarfile.TarInfo, url: str) -> tuple[str, str]:
+def _split_name(name: str, url: str) -> tuple[str, str]:
     try:
-        return split_member(info.name)
+        return split_member(name)
     except ValueError as e:
         raise DataError(str(e), path=url) from None
 
@@ -274,51 +302,99 @@ def _stream_groups(f, url, size, select, state):
             if not info.isfile():
                 continue
             state["last"] = info.name
-            k, file = _member_key(info, url)
+            k, file = _split_name(info.name, url)
             data = _check_data(info, tar.extractfile(info).read(), url)
             if k != key:
                 if key is not None:
                     yield key, _selected(key, files, select)
                 key, files = k, {}
             files[file] = data
-        err = _end_error(size, tar.offset, state, url)
+        # tarfile ends quietly on end of file, a zero block or a bad header alike; only a zero
+        # block followed by nothing but zeros (the second end block, padding) is a proper end.
+        rest = tar.fileobj.read(tarfile.RECORDSIZE)
+        err = None
+        if len(rest) < tarfile.BLOCKSIZE:
+            err = _end_error(size, size, state, url)
+        elif rest.count(0) != len(rest):
+            err = DataError(f"corrupt tar header after member {state['last']}", path=url)
     if err is not None:  # the last model may be cut short: it is not yielded
         raise err
     if key is not None:
         yield key, _selected(key, files, select)
 
 
+class _NotPlainUstar(Exception):
+    """A header the fast scanner does not handle (pax, GNU long names, links): use tarfile."""
+
+
+def _scan_ustar(f, url: str):
+    """Headers of a plain USTAR tar (what ``build.shards`` writes) read by seeking from header to
+    header: ([(name, data offset, data size)], offset of the end-of-archive blocks or None,
+    DataError or None). tarfile parses ~15 fields per header in Python; this reads 4, ~10x faster,
+    which matters when a sample reads 7 of 24 views."""
+    members, off = [], 0
+    while True:
+        f.seek(off)
+        block = f.read(tarfile.BLOCKSIZE)
+        if len(block) < tarfile.BLOCKSIZE:
+            return members, None, None  # ends on (or inside) a header: truncated
+        if block == _ZERO_BLOCK:
+            return members, off, None
+        kind = block[156:157]
+        try:
+            chksum = int(block[148:156].split(b"\0", 1)[0].strip() or b"-1", 8)
+            nbytes = int(block[124:136].split(b"\0", 1)[0].strip() or b"0", 8)
+        except ValueError:
+            chksum = nbytes = -1
+        if chksum != sum(block) - sum(block[148:156]) + 8 * 32 or nbytes < 0:
+            last = members[-1][0] if members else "(start of file)"
+            return members, None, DataError(f"corrupt tar header after member {last}", path=url)
+        if kind not in (b"0", b"\0", b"5") or block[257:262] != b"ustar":
+            raise _NotPlainUstar
+        name = block[:100].split(b"\0", 1)[0].decode()
+        prefix = block[345:500].split(b"\0", 1)[0].decode()
+        if kind != b"5":
+            members.append((f"{prefix}/{name}" if prefix else name, off + tarfile.BLOCKSIZE, nbytes))
+        off += tarfile.BLOCKSIZE + -(-nbytes // tarfile.BLOCKSIZE) * tarfile.BLOCKSIZE
+
+
+_ZERO_BLOCK = bytes(tarfile.BLOCKSIZE)
+
+
 def _seek_groups(f, url, size, select, state):
-    groups: list[tuple[str, list[tuple[str, tarfile.TarInfo]]]] = []
-    tar = tarfile.open(fileobj=f, mode="r:")
-    err = None
+    """Local shards: scan the headers, then read only the selected members."""
     try:
-        for info in tar:  # headers only: tarfile seeks over the data
-            if info.isfile():
-                k, file = _member_key(info, url)
-                if not groups or groups[-1][0] != k:
-                    groups.append((k, []))
-                groups[-1][1].append((file, info))
-    except tarfile.TarError as e:
-        err = DataError(f"corrupt tar header after member "
-                        f"{groups[-1][1][-1][1].name if groups else '(start of file)'} ({e})", path=url)
-    for n, (key, members) in enumerate(groups):
-        cut = next((info for _, info in members if info.offset_data + info.size > size), None)
+        members, end, err = _scan_ustar(f, url)
+    except _NotPlainUstar:
+        f.seek(0)
+        yield from _stream_groups(f, url, size, select, state)
+        return
+    groups: list[tuple[str, list[tuple[str, str, int, int]]]] = []
+    for name, at, nbytes in members:
+        key, file = _split_name(name, url)
+        if not groups or groups[-1][0] != key:
+            groups.append((key, []))
+        groups[-1][1].append((file, name, at, nbytes))
+    for n, (key, group) in enumerate(groups):
+        cut = next((name for _, name, at, nbytes in group if at + nbytes > size), None)
         if cut is not None:
-            raise DataError(f"truncated tar: member {cut.name} ends past the end of the file "
-                            f"({size} bytes)", path=url)
-        state["last"] = members[-1][1].name
+            raise DataError(f"truncated tar: member {cut} ends past the end of the file ({size} bytes)",
+                            path=url)
+        state["last"] = group[-1][1]
         if n == len(groups) - 1:
-            err = err or _end_error(size, tar.offset, state, url)
+            err = err or _end_error(size, size if end is None else end, state, url)
             if err is not None:  # the last model may be cut short: it is not yielded
                 break
-        names = [file for file, _ in members]
+        names = [file for file, *_ in group]
         keep = set(names if select is None else select(key, names))
         files = {}
-        for file, info in members:
+        for file, name, at, nbytes in group:
             if file in keep:
-                f.seek(info.offset_data)
-                files[file] = _check_data(info, f.read(info.size), url)
+                f.seek(at)
+                data = f.read(nbytes)
+                if len(data) != nbytes:
+                    raise DataError(f"member {name}: truncated ({len(data)} of {nbytes} bytes)", path=url)
+                files[file] = data
         yield key, files
     if err is not None:
         raise err

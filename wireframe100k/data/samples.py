@@ -2,7 +2,7 @@
 
 Arrays of a sample with V views of Ho x Wo pixels and Q curve instances (see ``make_sample``):
 
-- ``view_ids`` (V,) int64; ``images`` (V, 3, Ho, Wo) float32 in [0, 1]; ``depth`` (V, 1, Ho, Wo)
+- ``view_ids`` (V,) int64; ``images`` (V, 3, Ho, Wo) float32 in [0, 1] (or uint8); ``depth`` (V, 1, Ho, Wo)
   float32 metres; ``fg`` (V, 1, Ho, Wo) float32 {0, 1}; ``K`` (V, 3, 3) (updated for the resize and
   crop) and ``w2c`` (V, 4, 4) float32;
 - ``curve_ids`` (Q,) int64: the sorted ids of the curves with at least one pixel in a chosen view
@@ -83,25 +83,29 @@ def arc_length_points(c: Curve, n: int) -> np.ndarray:
     return c.points(np.interp(np.linspace(0.0, s[-1], n), s, t))
 
 
-def numpy_alloc(spec: dict[str, tuple[tuple[int, ...], np.dtype]]) -> dict[str, np.ndarray]:
-    """The default allocator of ``make_sample``: one uninitialised numpy array per key."""
-    return {k: np.empty(shape, dtype) for k, (shape, dtype) in spec.items()}
+def numpy_alloc(spec: dict[str, tuple[tuple[int, ...], np.dtype]], zero: set[str]) -> dict[str, np.ndarray]:
+    """The default allocator of ``make_sample``: a numpy array per key, zero-filled for the keys
+    in ``zero`` (the others are overwritten whole, so they are left uninitialised)."""
+    return {k: (np.zeros if k in zero else np.empty)(shape, dtype) for k, (shape, dtype) in spec.items()}
 
 
 def make_sample(model: ModelData, *, size: tuple[int, int] | None = None, augment: Augment | None = None,
                 rng: np.random.Generator | None = None, n_curve_points: int = 64,
-                masks: str = "dense", alloc=numpy_alloc, zeroed: bool = False) -> dict:
+                masks: str = "dense", image_dtype: str = "float32", alloc=numpy_alloc) -> dict:
     """The sample of ``model`` over all its decoded views (see the module docstring).
 
     ``size``: output (H, W) (default the views' own, which must then agree); ``augment`` with
     ``rng``: random scale / crop / blur per view; ``masks``: "dense" adds ``curve_masks``,
-    "sparse" keeps only ``curve_pixels``. ``alloc({key: (shape, dtype)}) -> {key: array}`` makes
-    the output arrays in one call (the torch dataset puts them all in one shared-memory block,
-    which a DataLoader worker then hands over without copying); ``zeroed``: its arrays come
-    zero-filled (so the dense masks need no clearing).
+    "sparse" keeps only ``curve_pixels``. ``image_dtype``: "float32" (in [0, 1]) or "uint8"
+    (0-255, a quarter of the bytes: divide on the GPU). ``alloc(spec, zero) -> {key: array}``
+    makes the output arrays ``spec`` = {key: (shape, dtype)} in one call, zero-filled for the keys
+    in ``zero`` (the torch dataset puts them all in one shared-memory block, which a DataLoader
+    worker then hands over without copying).
     """
     if masks not in ("dense", "sparse"):
         raise ValueError(f"masks must be 'dense' or 'sparse', got {masks!r}")
+    if image_dtype not in ("float32", "uint8"):
+        raise ValueError(f"image_dtype must be 'float32' or 'uint8', got {image_dtype!r}")
     if not model.views:
         raise DataError(f"model {model.model_id}: no views")
     if size is None and len({(v.camera.height, v.camera.width) for v in model.views}) > 1:
@@ -131,26 +135,26 @@ def make_sample(model: ModelData, *, size: tuple[int, int] | None = None, augmen
     dtypes = {"K": np.float32, "w2c": np.float32, "curve_points": np.float32}
     n, q = len(model.views), len(curves)
     spec = {k: (a.shape, dtypes.get(k, a.dtype)) for k, a in small.items()}
-    spec.update(images=((n, 3, ho, wo), np.float32), depth=((n, 1, ho, wo), np.float32),
+    spec.update(images=((n, 3, ho, wo), np.dtype(image_dtype)), depth=((n, 1, ho, wo), np.float32),
                 fg=((n, 1, ho, wo), np.float32),
                 curve_params=((q, max([MIN_PARAM_DIM, *map(len, vecs)])), np.float32))
     if masks == "dense":
         spec["curve_masks"] = ((n, q, ho, wo), np.bool_)
-    out = alloc(spec)
+    out = alloc(spec, {"curve_params", "curve_masks"})
     for k, a in small.items():
         out[k][...] = a
-    out["curve_params"][...] = 0
     for j, p in enumerate(vecs):
         out["curve_params"][j, :len(p)] = p
     # each view is written once, straight into the sample's arrays (no stacking copies)
     for k, (v, w) in enumerate(zip(model.views, warps)):
-        np.multiply(w.rgb(v.rgb).transpose(2, 0, 1), np.float32(1 / 255), out=out["images"][k])
+        rgb = w.rgb(v.rgb).transpose(2, 0, 1)
+        if image_dtype == "uint8":
+            out["images"][k] = rgb
+        else:
+            np.multiply(rgb, np.float32(1 / 255), out=out["images"][k])
         out["depth"][k, 0] = w.depth(v.depth)
         out["fg"][k, 0] = w.mask(v.fg)
     if masks == "dense":
-        dense = out["curve_masks"]
-        if not zeroed:
-            dense[...] = False
-        dense[tuple(small["curve_pixels"].T)] = True
+        out["curve_masks"][tuple(small["curve_pixels"].T)] = True
     out["model_id"] = model.model_id
     return out
