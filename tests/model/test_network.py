@@ -92,14 +92,17 @@ def test_depth_aware_enhancement_uses_the_depth(sample):
         out_plain = model(b["images"], b["depth"], b["view_valid"]).class_logits
         # zero-initialised fusion: the network starts as the plain FPN, whatever the depth
         torch.testing.assert_close(model(b["images"], b["depth"] * 3 + 1, b["view_valid"]).class_logits, out_plain)
+        g = torch.Generator().manual_seed(0)
         for f in model.pixel_decoder.fusion:
-            torch.nn.init.normal_(f.fuse[-1].weight, std=0.5)
-        o1 = model(b["images"], b["depth"], b["view_valid"]).class_logits
-        o2 = model(b["images"], b["depth"].flip(-1), b["view_valid"]).class_logits
+            torch.nn.init.normal_(f.fuse[-1].weight, std=0.5, generator=g)
+        o1 = model(b["images"], b["depth"], b["view_valid"])
+        ramp = torch.linspace(0.5, 1.5, 64)  # a slanted surface instead of the flat background
+        o2 = model(b["images"], b["depth"] * ramp, b["view_valid"])
         # features are scale-free: the same scene twice as far gives the same output
-        o3 = model(b["images"], b["depth"] * 2, b["view_valid"]).class_logits
-    assert (o1 - o2).abs().max() > 1e-3
-    torch.testing.assert_close(o1, o3, atol=1e-4, rtol=1e-4)
+        o3 = model(b["images"], b["depth"] * 2, b["view_valid"])
+    assert (o1.mask_lo - o2.mask_lo).abs().max() > 0.1
+    torch.testing.assert_close(o1.mask_lo, o3.mask_lo, atol=1e-4, rtol=1e-4)
+    torch.testing.assert_close(o1.class_logits, o3.class_logits, atol=1e-4, rtol=1e-4)
     with pytest.raises(ValueError, match="needs depth"):
         model(b["images"], None)
     no_fusion = tiny(depth_fusion=False)

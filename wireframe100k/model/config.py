@@ -70,7 +70,7 @@ class LossConfig:
     near_px: int = 2                # "around": ground-truth curve pixels dilated by this many pixels
     skeleton_iters: int = 3         # soft-skeleton iterations (enough for curves a few pixels wide)
     depth_tau: float = 0.05         # relative depth step between neighbours that is still "smooth"
-    dense_max_curves: int = 16      # matched curves per sample that get the dense losses
+    dense_max_masks: int = 32       # (curve, view) pairs per sample that get the dense losses
     aux_loss: bool = True           # supervise every decoder layer (Mask2Former deep supervision)
 
     def to_dict(self) -> dict:

@@ -47,14 +47,32 @@ def dice_loss(probs: Tensor, targets: Tensor) -> Tensor:
     return (1 - num / den).mean()
 
 
+def _pool3(x: Tensor, dim: int, op) -> Tensor:
+    """Min or max (``op`` = torch.minimum / torch.maximum) over a window of 3 along ``dim`` (-1 or
+    -2), ignoring the border, by shifted slices."""
+    fill = float("inf") if op is torch.minimum else float("-inf")
+    pad = (1, 1, 0, 0) if dim == -1 else (0, 0, 1, 1)
+    p = F.pad(x, pad, value=fill)
+    n = x.shape[dim]
+    return op(op(p.narrow(dim, 0, n), p.narrow(dim, 1, n)), p.narrow(dim, 2, n))
+
+
+# Same values two ways: on the CPU, max_pool2d has the fast backward (it keeps indices) and
+# shifted slices the fast forward (several times faster, but a slow backward); so pooling that
+# needs a gradient uses max_pool2d, the rest (the ground truth's skeleton) slices.
+
 def _soft_erode(x: Tensor) -> Tensor:
-    p1 = -F.max_pool2d(-x, (3, 1), 1, (1, 0))
-    p2 = -F.max_pool2d(-x, (1, 3), 1, (0, 1))
-    return torch.minimum(p1, p2)
+    """Min-pool over the 3-cross (Shit et al.: min of the 3x1 and 1x3 min-pools)."""
+    if x.requires_grad:
+        return torch.minimum(-F.max_pool2d(-x, (3, 1), 1, (1, 0)), -F.max_pool2d(-x, (1, 3), 1, (0, 1)))
+    return torch.minimum(_pool3(x, -2, torch.minimum), _pool3(x, -1, torch.minimum))
 
 
 def _soft_dilate(x: Tensor) -> Tensor:
-    return F.max_pool2d(x, 3, 1, 1)
+    """3x3 max-pool."""
+    if x.requires_grad:
+        return F.max_pool2d(x, 3, 1, 1)
+    return _pool3(_pool3(x, -2, torch.maximum), -1, torch.maximum)
 
 
 def soft_skeleton(x: Tensor, iters: int) -> Tensor:
@@ -75,7 +93,8 @@ def cldice(pred: Tensor, target: Tensor, iters: int, smooth: float = 1e-6) -> Te
     H, W = shape[-2:]
     target = target.float()
     sp = soft_skeleton(pred.reshape(-1, 1, H, W), iters).reshape(shape)
-    st = soft_skeleton(target.reshape(-1, 1, H, W), iters).reshape(shape)
+    with torch.no_grad():
+        st = soft_skeleton(target.reshape(-1, 1, H, W), iters).reshape(shape)
     dims = tuple(range(1, len(shape)))
     tprec = ((sp * target).sum(dims) + smooth) / (sp.sum(dims) + smooth)
     tsens = ((st * pred).sum(dims) + smooth) / (st.sum(dims) + smooth)
@@ -146,6 +165,24 @@ def point_logits(mask_embed: Tensor, emb: Tensor, yx: Tensor) -> Tensor:
     return torch.einsum("qe,vep->qvp", mask_embed, g)
 
 
+def dense_pairs(embed: Tensor, emb: Tensor, gt: Tensor, depth: Tensor, k: int, generator: torch.Generator,
+                size) -> tuple[Tensor, Tensor, Tensor]:
+    """Full-resolution masks of up to ``k`` (curve, view) pairs where the curve is visible, drawn at
+    random: (probabilities (p, H, W), ground truth (p, H, W) bool, depth (p, H, W)).
+
+    embed (M, E) of the matched queries; emb (v, E, Hp, Wp); gt (v, M, H, W) their curves' masks;
+    depth (v, H, W). Products are taken per view, so no (p, E, Hp, Wp) copy is ever made."""
+    H, W = size
+    pairs = gt.flatten(2).any(2).T.nonzero()  # (n, 2) rows (curve, view)
+    if len(pairs) > k:
+        pairs = pairs[torch.randperm(len(pairs), generator=generator)[:k].to(pairs.device)]
+    pairs = pairs[torch.argsort(pairs[:, 1], stable=True)]
+    probs = [torch.einsum("qe,ehw->qhw", embed[pairs[pairs[:, 1] == u, 0]], emb[u])[..., :H, :W]
+             for u in pairs[:, 1].unique().tolist()]
+    prob = torch.cat(probs).sigmoid() if probs else embed.new_zeros(0, H, W)
+    return prob, gt[pairs[:, 1], pairs[:, 0]], depth[pairs[:, 1]]
+
+
 class CurveCriterion:
     """The training loss of one batch.
 
@@ -153,8 +190,9 @@ class CurveCriterion:
     ``curve_ratio`` of them within ``near_px`` of a curve pixel, on the CPU with ``generator``); every decoder
     layer (or only the last without ``aux_loss``) is matched to the curves on those points and
     gets class cross-entropy ("none" for unmatched queries, weight ``none_weight``) + weighted
-    BCE + dice on the points. The last layer's matched masks, dense at full resolution (up to
-    ``dense_max_curves`` curves), get clDice and curve-depth consistency.
+    BCE + dice on the points. The last layer's matched masks, dense at full resolution, get clDice
+    and curve-depth consistency on up to ``dense_max_masks`` (curve, view) pairs where the curve is
+    visible (``dense_pairs``; the sampled points cover false positives everywhere else).
 
     Batch keys used (CONTRACTS.md): ``depth``, ``curve_types``, ``curve_masks``, ``view_valid``,
     ``curve_valid``.
@@ -199,17 +237,11 @@ class CurveCriterion:
                 terms["mask"] = terms["mask"] + weighted_bce(ml, mt)
                 terms["dice"] = terms["dice"] + dice_loss(ml.sigmoid(), mt)
                 if li == len(layers) - 1 and (cfg.cldice_weight or cfg.depth_weight):
-                    k = min(len(qi), cfg.dense_max_curves)
-                    sel = torch.randperm(len(qi), generator=generator)[:k].to(emb.device) if len(qi) > k \
-                        else torch.arange(len(qi), device=emb.device)
-                    dense = torch.einsum("qe,vehw->qvhw", m_embed[b][qi[sel]], e_b)[..., :H, :W]
-                    prob = dense.sigmoid()  # (k, v, H, W)
-                    tgt = gt_dense[:, gi[sel]].permute(1, 0, 2, 3)
-                    if cfg.cldice_weight:
+                    prob, tgt, depth = dense_pairs(m_embed[b][qi], e_b, gt_dense[:, gi], batch["depth"][b, vv, 0],
+                                                   cfg.dense_max_masks, generator, (H, W))
+                    if len(prob):
                         terms["cldice"] = terms["cldice"] + cldice(prob, tgt, cfg.skeleton_iters)
-                    if cfg.depth_weight:
-                        d = batch["depth"][b, vv, 0][None]  # (1, v, H, W)
-                        terms["depth"] = terms["depth"] + curve_depth_consistency(prob, d, cfg.depth_tau)
+                        terms["depth"] = terms["depth"] + curve_depth_consistency(prob, depth, cfg.depth_tau)
         terms = {k: v / B for k, v in terms.items()}
         total = (cfg.class_weight * terms["class"] + cfg.mask_weight * terms["mask"]
                  + cfg.dice_weight * terms["dice"] + cfg.cldice_weight * terms["cldice"]
