@@ -95,9 +95,9 @@ def test_sigkill_part_way_then_resume(tmp_path):
 def test_bad_inputs_fail_their_model_not_the_build(tmp_path):
     src = tmp_path / "cad"
     src.mkdir()
-    from wireframe100k.cad import write_procedural_step
+    from wireframe100k.cad.procedural import generate_step
 
-    write_procedural_step(3, src / "good.step")
+    generate_step(3, src / "good.step")
     (src / "empty.step").write_bytes(b"")
     (src / "text.step").write_text("this is not a STEP file\n")
     (src / "nosolid.step").write_text((src / "good.step").read_text().split("DATA;")[0] + "DATA;\nENDSEC;\nEND-ISO-10303-21;\n")
