@@ -119,6 +119,15 @@ def _quality_scenes():
         [0, 0, 0.005]
 
 
+def _dist(pixels: list) -> dict:
+    """Count and percentiles of per-curve pixel counts."""
+    if not pixels:
+        return {"curves": 0}
+    p = np.asarray(pixels, float)
+    return {"curves": len(p), "pixels_min": float(p.min()), "pixels_p50": float(np.median(p)),
+            "pixels_p95": float(np.percentile(p, 95)), "pixels_max": float(p.max())}
+
+
 def quality(n_views: int, seed: int) -> dict:
     from scipy.spatial import cKDTree
 
@@ -129,7 +138,7 @@ def quality(n_views: int, seed: int) -> dict:
                      "concave_missed": 0, "concave": 0} for t in tolerances}
     width_stats = {w: {"runs": 0, "broken_8": 0, "broken_4": 0, "pixels_per_px_length": [],
                        "shared_pixel_share": []} for w in widths}
-    stubs, kept_short = [], []
+    corner_stubs, near_outline, kept_short = [], [], []
     for name, mesh, curves, target in _quality_scenes():
         for cam in _random_cameras(rng, n_views, target):
             depth, _ = rasterize(mesh.vertices, mesh.faces, cam.K, cam.w2c, cam.width, cam.height)
@@ -187,16 +196,20 @@ def quality(n_views: int, seed: int) -> dict:
                         ws["broken_8"] += int(n8 > 1)
                         ws["broken_4"] += int(n4 > 1)
                         ws["pixels_per_px_length"].append(float(sub.sum()) / length)
-            # stubs: curves hidden but for a corner (exact visible length < 0.5 px) vs short visible ones
+            # Curves hidden but for an end (exact visible length < 0.5 px) that still get pixels:
+            # corner stubs (hidden within 1.5 px of an outline over < 3 px of length) and curves
+            # running behind an outline within 1.5 px of it (a thin plate's hidden edges).
             vm = curve_masks(curves, cam, depth, MaskConfig(min_visible_px=0))
             for c in curves:
                 _, uv, st = gts[c.id]
-                vis_len = float(np.linalg.norm(np.diff(uv, axis=0), axis=1)[(st[1:] == 1) & (st[:-1] == 1)].sum())
+                seg = np.linalg.norm(np.diff(uv, axis=0), axis=1)
+                vis_len = float(seg[(st[1:] == 1) & (st[:-1] == 1)].sum())
+                doubt_len = float(seg[(st[1:] == -1) & (st[:-1] == -1)].sum())
                 n = vm.visible.get(c.id, 0)
                 if vis_len < 0.5 and n:
-                    stubs.append(n)
+                    (corner_stubs if doubt_len < 3 else near_outline).append(n)
                 elif 3 <= vis_len < 8:
-                    kept_short.append((vis_len, n))
+                    kept_short.append(n)
     out = {"bench": "masks_quality", "views_per_scene": n_views, "seed": seed, "size": 512,
            "visibility": {str(t): {**s, "visible_missed_share": s["visible_missed"] / max(1, s["visible"]),
                                    "hidden_called_visible_share": s["hidden_called_visible"] / max(1, s["hidden"]),
@@ -207,13 +220,8 @@ def quality(n_views: int, seed: int) -> dict:
                               "pixels_per_px_length_median": float(np.median(s["pixels_per_px_length"])),
                               "shared_pixel_share_median": float(np.median(s["shared_pixel_share"]))}
                      for w, s in width_stats.items()},
-           "stubs": {"count": len(stubs), "pixels_p50": float(np.median(stubs)) if stubs else None,
-                     "pixels_p95": float(np.percentile(stubs, 95)) if stubs else None,
-                     "pixels_max": int(max(stubs)) if stubs else None},
-           "short_visible_3_to_8px": {"count": len(kept_short),
-                                      "pixels_min": int(min(n for _, n in kept_short)) if kept_short else None,
-                                      "pixels_p05": float(np.percentile([n for _, n in kept_short], 5))
-                                      if kept_short else None}}
+           "corner_stubs": _dist(corner_stubs), "hidden_near_outline": _dist(near_outline),
+           "visible_3_to_8px": _dist(kept_short)}
     return out
 
 

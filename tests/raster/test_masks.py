@@ -110,7 +110,8 @@ def test_samples_are_under_half_a_pixel_apart():
     pc = prepare_curves(curves)
     test = VisibilityTest(cam, np.zeros((512, 512), np.float32), CFG)
     idx = np.arange(3)
-    pts, owner = pc.sample(idx, test.sample_spacing(pc.bbox))
+    pts, owner, weight = pc.sample(idx, test.sample_spacing(pc, idx))
+    assert np.allclose(np.bincount(owner, weights=weight), pc.lengths)
     uv, z, inside = test.project(pts)
     for k in idx:
         sel = (owner == k)
@@ -224,6 +225,21 @@ def test_visibility_of_silhouettes_creases_and_rims_from_many_cameras():
                     counts["rim"] += int((st == 1).sum())
     assert counts["missed"] == 0 and counts["leaked"] == 0, counts
     assert counts["visible"] > 20000 and counts["hidden"] > 5000 and counts["concave"] > 1000 and counts["rim"] > 3000
+
+
+def test_hidden_means_behind_the_surface_by_more_than_the_tolerance():
+    """A segment under a box's top face, looked at straight down: camera z exceeds the rendered
+    depth by its depth below the face, so it is hidden once that is over tol = 1 mm + z / f."""
+    box = scenes.box_mesh([-0.5, -0.5, 0.0], [0.5, 0.5, 0.6])
+    cam = scenes.camera([0.0, 0.0, 2.6], [0.0, 0.0, 0.0])
+    depth = _depth(box, cam)
+    tol = CFG.depth_tolerance_m + CFG.depth_tolerance_px * 2.0 / cam.K[0, 0]  # z = 2 at the face
+    for below, hidden in ((2.0 * tol, True), (0.5 * tol, False)):
+        z = 0.6 - below
+        seg = Line(id=1, p0=[-0.3, 0.05, z], p1=[0.3, -0.05, z])
+        vm = curve_masks([seg], cam, depth, CFG)
+        assert vm.visible_fraction[1] == (0.0 if hidden else 1.0), below
+        assert (1 in vm.visible) != hidden
 
 
 def test_concave_crease_needs_the_slope_tolerance():

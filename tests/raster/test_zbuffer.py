@@ -124,6 +124,14 @@ def test_nearest_surface_wins_regardless_of_face_order():
         assert (depth > 0).sum() == 50 * 48  # x in [6.5, 56.5] -> columns 7..56; all 48 rows
 
 
+def test_coincident_faces_tie_to_the_lower_face_id():
+    K = cameras.intrinsics(W, H, 50.0)
+    V, F = _quad([[-1, -1, 2.0], [1, -1, 2.0], [1, 1, 2.0], [-1, 1, 2.0]])
+    F2 = np.concatenate([F[::-1], F])  # faces 0, 1 and 2, 3 cover the same pixels at the same z
+    depth, fid = rasterize(V, F2, K, np.eye(4), W, H)
+    assert set(np.unique(fid[depth > 0])) == {0, 1}
+
+
 def test_empty_and_bad_input():
     K = cameras.intrinsics(W, H, 50.0)
     d, f = rasterize(np.zeros((0, 3)), np.zeros((0, 3), int), K, np.eye(4), W, H)

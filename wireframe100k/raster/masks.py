@@ -3,10 +3,10 @@
 Pipeline for one view (all curves at once, numpy):
 
 1. Sample: each curve is resampled by arc length from a dense polyline built once per model
-   (``PreparedCurves``), with a world spacing chosen per curve from the camera so that consecutive
-   projected samples are at most ``_SAMPLE_PX`` (< 0.5) pixels apart: spacing = 0.45 px * z_min /
-   (f * sqrt(1 + r^2)), z_min the nearest camera z of the curve's bounding box and r the largest
-   normalised image radius (the projection's Lipschitz bound in the frame).
+   (``PreparedCurves``), with a world spacing chosen per eighth of the curve from the camera so
+   that consecutive projected samples are at most ``_SAMPLE_PX`` (< 0.5) pixels apart: spacing =
+   0.45 px * z_lo / (f * sqrt(1 + r^2)), z_lo a lower bound of the piece's camera z and r the
+   largest normalised image radius (the projection's Lipschitz bound in the frame).
 2. Project with K and w2c; a sample is *in the frustum* when z > ``NEAR`` and it falls inside the
    image rectangle [-0.5, W - 0.5] x [-0.5, H - 0.5].
 3. Visibility (``VisibilityTest``): the sample at image point q and camera depth z is visible when
@@ -48,6 +48,8 @@ _TABLE_PER_PIECE = 1024
 # Upper bound on samples of one curve in one view: reached only by curves passing within a few
 # millimetres of the camera plane (a 1 m curve at f = 700 px needs z < 7 mm to hit it).
 _MAX_SAMPLES = 1 << 18
+# Equal-length pieces of a curve that get their own sample spacing (from their own nearest depth).
+_PIECES = 8
 MAX_CURVE_ID = np.iinfo(np.uint16).max
 
 
@@ -141,20 +143,45 @@ class PreparedCurves:
             return np.arange(len(self.ids))
         raise MaskError(f"masks.curves must be 'sharp', 'non_seam' or 'all', got {which!r}")
 
-    def sample(self, index: np.ndarray, spacing: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Points (N, 3) uniformly spaced by arc length, at most ``spacing[k]`` apart on curve
-        ``index[k]`` (both ends included), and the position in ``index`` of each point's curve (N,)."""
-        L = self.lengths[index]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            count = np.where(L > 0, np.ceil(L / spacing) + 1, 1)
-        count = np.minimum(count, _MAX_SAMPLES).astype(np.int64)
-        owner = np.repeat(np.arange(len(index)), count)
-        first = np.cumsum(count) - count
-        k = np.arange(int(count.sum())) - first[owner]
-        step = np.where(count > 1, L / np.maximum(count - 1, 1), 0.0)
-        s = self.offsets[index][owner] + k * step[owner]
+    def piece_points(self, index: np.ndarray, pieces: int) -> np.ndarray:
+        """Points (C, pieces + 1, 3) at equal arc-length fractions 0, 1/pieces, ..., 1 of curves ``index``."""
+        frac = np.linspace(0.0, 1.0, pieces + 1)
+        s = (self.offsets[index][:, None] + self.lengths[index][:, None] * frac[None]).ravel()
         pts = np.stack([np.interp(s, self._s, self._p[:, j]) for j in range(3)], axis=1)
-        return pts, owner
+        return pts.reshape(len(index), pieces + 1, 3)
+
+    def sample(self, index: np.ndarray, spacing: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Sample curves ``index`` (C,) by arc length.
+
+        ``spacing`` (C,) or (C, K): the largest gap between samples on each curve, or on each of K
+        equal-length pieces of it. Returns points (N, 3) (each curve's samples in order, both ends
+        included), the position in ``index`` of each point's curve (N,), and the arc length each
+        point stands for (N,) metres (summing to the curve's length).
+        """
+        index = np.asarray(index)
+        sp = np.asarray(spacing, dtype=np.float64).reshape(len(index), -1)
+        K = sp.shape[1]
+        L = self.lengths[index]
+        Lp = np.repeat(L / K, K).reshape(len(index), K)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            count = np.where(Lp > 0, np.ceil(Lp / sp), 0.0)
+        count = np.clip(count, 0, _MAX_SAMPLES // K).astype(np.int64)
+        count[:, 0] = np.maximum(count[:, 0], 1)  # a zero-length curve: one sample
+        end = (L > 0).astype(np.int64)  # and a curve of positive length its last point too
+        cnt = np.concatenate([count, end[:, None]], axis=1)  # (C, K + 1): the end point is piece K
+        per_curve = cnt.sum(axis=1)
+        owner = np.repeat(np.arange(len(index)), per_curve)
+        # piece of each sample and its rank inside the piece
+        piece = np.repeat(np.tile(np.arange(K + 1), len(index)), cnt.ravel())
+        first = np.cumsum(cnt, axis=1) - cnt  # (C, K + 1) first rank of each piece in its curve
+        start = np.cumsum(per_curve) - per_curve
+        rank = np.arange(len(owner)) - start[owner] - first[owner, piece]
+        step = np.where(count > 0, Lp / np.maximum(count, 1), 0.0)  # (C, K)
+        step = np.concatenate([step, np.zeros((len(index), 1))], axis=1)
+        local = np.minimum(piece, K - 1) * (L[owner] / K) + np.where(piece < K, rank * step[owner, piece], L[owner] / K)
+        s = self.offsets[index][owner] + local
+        pts = np.stack([np.interp(s, self._s, self._p[:, j]) for j in range(3)], axis=1)
+        return pts, owner, step[owner, piece]
 
 
 def prepare_curves(curves) -> PreparedCurves:
@@ -228,20 +255,24 @@ class VisibilityTest:
         tol = self.tol_m + self.tol_px * z / self.f
         return inside & (self.cellmax[j, i] >= z - tol)
 
-    def sample_spacing(self, bbox: np.ndarray) -> np.ndarray:
-        """World spacing (C,) that keeps projected samples of curves with boxes (C, 2, 3) under
-        ``_SAMPLE_PX`` apart anywhere in the frame."""
+    def sample_spacing(self, prepared: PreparedCurves, index: np.ndarray) -> np.ndarray:
+        """World spacing (C, ``_PIECES``) on equal-length pieces of curves ``index`` that keeps
+        projected samples under ``_SAMPLE_PX`` apart anywhere in the frame: 0.45 px * z_lo /
+        (f * sqrt(1 + r^2)), z_lo a lower bound of the piece's camera z (its ends' z less half its
+        length) and r the largest normalised image radius. Pieces wholly behind the camera plane
+        get one sample."""
         w2c = np.asarray(self.camera.w2c, dtype=np.float64)
         K = np.asarray(self.camera.K, dtype=np.float64)
-        corners = np.stack([bbox[:, [a, b, c], [0, 1, 2]] for a in (0, 1) for b in (0, 1) for c in (0, 1)],
-                           axis=1)  # (C, 8, 3)
-        zc = corners @ w2c[2, :3] + w2c[2, 3]
-        zmin = np.maximum(zc.min(axis=1), NEAR)
+        ends = prepared.piece_points(index, _PIECES)  # (C, P + 1, 3)
+        z = ends @ w2c[2, :3] + w2c[2, 3]
+        half = (prepared.lengths[index] / (2 * _PIECES))[:, None]
+        z_lo = np.minimum(z[:, :-1], z[:, 1:]) - half
+        z_hi = np.maximum(z[:, :-1], z[:, 1:]) + half
         cx, cy = K[0, 2], K[1, 2]
         rx = max(abs(-0.5 - cx), abs(self.W - 0.5 - cx)) / K[0, 0]
         ry = max(abs(-0.5 - cy), abs(self.H - 0.5 - cy)) / K[1, 1]
         fmax = max(K[0, 0], K[1, 1]) * math.sqrt(1.0 + rx * rx + ry * ry)
-        return _SAMPLE_PX * zmin / fmax
+        return np.where(z_hi <= NEAR, np.inf, _SAMPLE_PX * np.maximum(z_lo, NEAR) / fmax)
 
 
 def _stamp(uv: np.ndarray, owner: np.ndarray, radius: float, W: int, H: int) -> np.ndarray:
@@ -277,7 +308,7 @@ def curve_masks(curves, camera: Camera, depth, cfg: MaskConfig | None = None,
     ids = prepared.ids[sel]
     if len(sel) == 0:
         return ViewMasks(np.zeros((0, 2), np.uint16), np.zeros(0, np.uint16), {}, {}, W, H)
-    pts, owner = prepared.sample(sel, test.sample_spacing(prepared.bbox[sel]))
+    pts, owner, _ = prepared.sample(sel, test.sample_spacing(prepared, sel))
     uv, z, inside = test.project(pts)
     vis = test.visible(uv, z, inside)
     n_in = np.bincount(owner, weights=inside, minlength=len(sel))

@@ -39,43 +39,42 @@ _WORST = 5  # views (and models) listed as the worst in reports
 # --- per-view figures -------------------------------------------------------------------------
 
 def camera_points(depth: np.ndarray, K: np.ndarray) -> np.ndarray:
-    """Camera-frame points (H, W, 3) of a depth map; NaN where depth is 0."""
+    """Camera-frame points (3, H, W) float32 of a depth map, as x, y, z planes; NaN where depth is 0."""
     H, W = depth.shape
-    Kinv = np.linalg.inv(np.asarray(K, dtype=np.float64))
-    ys, xs = np.mgrid[0:H, 0:W]
-    rays = np.stack([xs, ys, np.ones_like(xs)], axis=-1) @ Kinv.T
-    d = np.where(depth > 0, depth, np.nan).astype(np.float64)
-    return rays * d[..., None]
+    Kinv = np.linalg.inv(np.asarray(K, dtype=np.float64)).astype(np.float32)
+    z = np.where(depth > 0, depth, np.nan).astype(np.float32)
+    xs = np.arange(W, dtype=np.float32)[None, :]
+    ys = np.arange(H, dtype=np.float32)[:, None]
+    x = (Kinv[0, 0] * xs + Kinv[0, 1] * ys + Kinv[0, 2]) * z
+    y = (Kinv[1, 1] * ys + Kinv[1, 2]) * z
+    return np.stack([x, y, z])
 
 
 def discontinuity_map(depth, camera: Camera, depth_jump: float = 0.02, crease_deg: float = 20.0) -> np.ndarray:
     """(H, W) bool: pixels next to a depth discontinuity or on a crease (module docstring)."""
-    depth = np.asarray(depth, dtype=np.float64)
+    depth = np.asarray(depth, dtype=np.float32)
     H, W = depth.shape
     P = camera_points(depth, camera.K)
     hit = depth > 0
     out = np.zeros((H, W), dtype=bool)
-    cos_thr = math.cos(math.radians(crease_deg))
+    core = out[1:H - 1, 1:W - 1]  # a view: pixels with all 8 neighbours
+    cos_thr = np.float32(math.cos(math.radians(crease_deg)))
     # (dy, dx) steps: row, column, both diagonals
     for dy, dx in ((0, 1), (1, 0), (1, 1), (1, -1)):
-        def shift(a, k):  # a[y + k*dy, x + k*dx] over the interior region
-            y0, y1 = 1 + k * dy, H - 1 + k * dy
-            x0, x1 = 1 + k * dx, W - 1 + k * dx
-            return a[y0:y1, x0:x1]
+        def shift(a, k):  # a[..., y + k*dy, x + k*dx] over the core region
+            return a[..., 1 + k * dy:H - 1 + k * dy, 1 + k * dx:W - 1 + k * dx]
         c, n = shift(depth, 0), shift(depth, 1)
         hc, hn = shift(hit, 0), shift(hit, 1)
         # depth jump (or object against background) between this pixel and the next: mark both
-        with np.errstate(invalid="ignore"):
-            jump = (hc != hn) | (hc & hn & (np.abs(n - c) > depth_jump * np.minimum(n, c)))
-        out[1:H - 1, 1:W - 1] |= jump
+        jump = (hc != hn) | (hc & hn & (np.abs(n - c) > depth_jump * np.minimum(n, c)))
+        core |= jump
         out[1 + dy:H - 1 + dy, 1 + dx:W - 1 + dx] |= jump
-        # crease: the back-projected polyline turns at this pixel
+        # crease: the back-projected polyline turns at this pixel (NaN compares False)
         f = shift(P, 1) - shift(P, 0)
         b = shift(P, 0) - shift(P, -1)
+        dot = (f * b).sum(axis=0)
         with np.errstate(invalid="ignore"):
-            cosang = (f * b).sum(-1) / (np.linalg.norm(f, axis=-1) * np.linalg.norm(b, axis=-1))
-        turn = (cosang < cos_thr) & np.isfinite(cosang)
-        out[1:H - 1, 1:W - 1] |= turn
+            core |= dot < cos_thr * np.sqrt((f * f).sum(axis=0) * (b * b).sum(axis=0))
     return out
 
 
@@ -94,12 +93,12 @@ def reprojection_error(yx: np.ndarray, ids: np.ndarray, depth, camera: Camera, c
     """Mask pixels lifted through ``depth`` to world points, and their distance to their curve.
 
     ``yx`` (N, 2), ``ids`` (N,) curve pixels; ``curves`` a ``CurvesDocument``, sequence of curves or
-    ``PreparedCurves``; ``spacing`` (m) of the dense curve samples distances are measured to
-    (default 1e-4 of the curves' bounding-box size, so the sampling error is below 5e-5 of it).
-    Returns ``pixels`` (lifted), ``no_depth`` (pixels on background), ``median``, ``p90`` (m),
-    ``median_rel`` (``median`` / size of the curves' bounding box), and ``median_px`` (the median
-    of each error over its pixel's footprint z / f: resolution-independent, about 0.5 for masks of
-    width 2 on surfaces seen face-on); NaN figures when nothing lifts.
+    ``PreparedCurves``; distances are to the polyline of the curve sampled every ``spacing`` m
+    (default 1e-3 of the curves' bounding-box size: chords within 1e-7 of the size of a circle of
+    radius 1 % of it). Returns ``pixels`` (lifted), ``no_depth`` (pixels on background), ``median``,
+    ``p90`` (m), ``median_rel`` (``median`` / size of the curves' bounding box), and ``median_px``
+    (the median of each error over its pixel's footprint z / f: resolution-independent, about
+    0.42 * width for masks on surfaces seen face-on); NaN figures when nothing lifts.
     """
     from scipy.spatial import cKDTree
 
@@ -108,19 +107,22 @@ def reprojection_error(yx: np.ndarray, ids: np.ndarray, depth, camera: Camera, c
     yx = np.asarray(yx).astype(np.int64).reshape(-1, 2)
     ids = np.asarray(ids).astype(np.int64).reshape(-1)
     size = float((pc.bbox[:, 1].max(axis=0) - pc.bbox[:, 0].min(axis=0)).max()) if len(pc) else 1.0
-    spacing = 1e-4 * size if spacing is None else spacing
+    spacing = 1e-3 * size if spacing is None else spacing
     z = depth[yx[:, 0], yx[:, 1]] if len(yx) else np.zeros(0)
     on = z > 0
     err = np.full(len(yx), np.nan)
-    known = {int(i): k for k, i in enumerate(pc.ids)}
-    for cid in np.unique(ids[on]):
-        if int(cid) not in known:
-            raise MaskError(f"mask pixels of curve id {int(cid)}, which is not among the curves")
+    present = np.unique(ids[on])
+    index = np.searchsorted(pc.ids, present)
+    bad = (index >= len(pc.ids)) | (pc.ids[np.minimum(index, len(pc.ids) - 1)] != present)
+    if bad.any():
+        raise MaskError(f"mask pixels of curve id {int(present[bad][0])}, which is not among the curves")
+    pts, owner, _ = pc.sample(index, np.full(len(index), spacing))  # all curves at once; owner sorted
+    bounds = np.searchsorted(owner, np.arange(len(index) + 1))
+    world = pixels_to_world(yx[:, ::-1], z, camera.K, camera.w2c)
+    for k, cid in enumerate(present):
         sel = np.nonzero(on & (ids == cid))[0]
-        k = known[int(cid)]
-        pts, _ = pc.sample(np.array([k]), np.array([spacing]))
-        world = pixels_to_world(yx[sel][:, ::-1], z[sel], camera.K, camera.w2c)
-        err[sel] = cKDTree(pts).query(world)[0]
+        curve = pts[bounds[k]:bounds[k + 1]]
+        err[sel] = _polyline_distance(curve, world[sel], cKDTree(curve))
     e = err[on]
     nan = float("nan")
     med = float(np.median(e)) if len(e) else nan
@@ -128,6 +130,21 @@ def reprojection_error(yx: np.ndarray, ids: np.ndarray, depth, camera: Camera, c
     return {"pixels": int(on.sum()), "no_depth": int((~on).sum()), "median": med,
             "p90": float(np.percentile(e, 90)) if len(e) else nan, "median_rel": med / size,
             "median_px": float(np.median(e * f / z[on])) if len(e) else nan}
+
+
+def _polyline_distance(pts: np.ndarray, q: np.ndarray, tree) -> np.ndarray:
+    """Distance of points q (M, 3) to the polyline pts (N, 3): to the two segments at each point's
+    nearest vertex (exact for a polyline whose segments are shorter than its curvature radius)."""
+    k = tree.query(q)[1]
+    best = np.linalg.norm(q - pts[k], axis=1)
+    for a, b in ((k - 1, k), (k, k + 1)):
+        ok = (a >= 0) & (b < len(pts))
+        a, b = np.clip(a, 0, len(pts) - 1), np.clip(b, 0, len(pts) - 1)
+        ab = pts[b] - pts[a]
+        t = np.clip(((q - pts[a]) * ab).sum(1) / np.maximum((ab * ab).sum(1), 1e-300), 0, 1)
+        d = np.linalg.norm(q - pts[a] - t[:, None] * ab, axis=1)
+        best = np.where(ok, np.minimum(best, d), best)
+    return best
 
 
 def undrawn_length(prepared: PreparedCurves, camera: Camera, depth, yx, ids, cfg: MaskConfig,
@@ -138,8 +155,7 @@ def undrawn_length(prepared: PreparedCurves, camera: Camera, depth, yx, ids, cfg
     sel = prepared.subset("sharp")
     if len(sel) == 0:
         return 0.0, 0.0
-    spacing = test.sample_spacing(prepared.bbox[sel])
-    pts, owner = prepared.sample(sel, spacing)
+    pts, owner, weight = prepared.sample(sel, test.sample_spacing(prepared, sel))
     uv, z, inside = test.project(pts)
     vis = test.visible(uv, z, inside)
     W, H = test.W, test.H
@@ -153,8 +169,7 @@ def undrawn_length(prepared: PreparedCurves, camera: Camera, depth, yx, ids, cfg
     keys = owner[vis] * (H * W) + y * W + x
     pos = np.searchsorted(drawn_keys, keys)
     drawn = (pos < len(drawn_keys)) & (drawn_keys[np.minimum(pos, len(drawn_keys) - 1)] == keys)
-    # each sample stands for one spacing of its curve's length
-    step = spacing[owner[vis]]
+    step = weight[vis]  # the arc length each sample stands for
     return float(step[~drawn].sum()), float(step.sum())
 
 

@@ -22,6 +22,7 @@ _CHUNK_PAIRS = 1 << 21
 # Barycentric slack so that a pixel centre exactly on an edge shared by two triangles is not lost
 # to rounding in both (a crack); far below a pixel for any sane triangle.
 _BARY_EPS = 1e-9
+_NO_FACE = np.iinfo(np.int64).max
 
 
 def _clip_near(pc: np.ndarray, fid: np.ndarray, near: float) -> tuple[np.ndarray, np.ndarray]:
@@ -57,9 +58,7 @@ def _clip_near(pc: np.ndarray, fid: np.ndarray, near: float) -> tuple[np.ndarray
             out_t.append(np.stack([c01, v1, v2], axis=1))
             out_t.append(np.stack([c01, v2, c02], axis=1))
             out_f += [fid[sel], fid[sel]]
-    tri, fid = np.concatenate(out_t), np.concatenate(out_f)
-    order = np.argsort(fid, kind="stable")  # face order, so chunks see lower face ids first
-    return tri[order], fid[order]
+    return np.concatenate(out_t), np.concatenate(out_f)
 
 
 def rasterize(vertices, faces, K, w2c, width: int, height: int, near: float = 1e-3):
@@ -90,14 +89,14 @@ def rasterize(vertices, faces, K, w2c, width: int, height: int, near: float = 1e
         raise MaskError(f"rasterize: near must be positive, got {near}")
 
     zbuf = np.full(H * W, np.inf)
-    fbuf = np.full(H * W, -1, dtype=np.int64)
+    fbuf = np.full(H * W, _NO_FACE, dtype=np.int64)
     if Fc.size:
         pc = (V @ w2c[:3, :3].T + w2c[:3, 3])[Fc]  # (F, 3, 3) camera space
         tri, fid = _clip_near(pc, np.arange(len(Fc)), near)
         _raster(tri, fid, K, W, H, zbuf, fbuf)
     hit = np.isfinite(zbuf)
     depth = np.where(hit, zbuf, 0.0).astype(np.float32).reshape(H, W)
-    return depth, fbuf.astype(np.int32).reshape(H, W)
+    return depth, np.where(hit, fbuf, -1).astype(np.int32).reshape(H, W)
 
 
 def _raster(tri, fid, K, W, H, zbuf, fbuf) -> None:
@@ -150,12 +149,10 @@ def _raster(tri, fid, K, W, H, zbuf, fbuf) -> None:
         t, b0, b1, b2 = t[inside], b0[inside], b1[inside], b2[inside]
         pix = (py * W + px)[inside]
         zz = 1.0 / (b0 * iz[t, 0] + b1 * iz[t, 1] + b2 * iz[t, 2])
-        # Nearest per pixel: sort by (pixel, z, face id) and keep each pixel's first pair.
-        order = np.lexsort((fid[t], zz, pix))
-        pix, zz, ff = pix[order], zz[order], fid[t][order]
-        first = np.ones(len(pix), dtype=bool)
-        first[1:] = pix[1:] != pix[:-1]
-        pix, zz, ff = pix[first], zz[first], ff[first]
-        closer = zz < zbuf[pix]  # strict: earlier chunks hold lower face ids, which win ties
-        zbuf[pix[closer]] = zz[closer]
-        fbuf[pix[closer]] = ff[closer]
+        # Nearest per pixel by scatter-min, then the lowest face id among the pairs at that depth.
+        before = zbuf[pix]
+        np.minimum.at(zbuf, pix, zz)
+        after = zbuf[pix]
+        fbuf[pix[after < before]] = _NO_FACE  # a nearer surface replaces the face seen so far
+        win = zz == after
+        np.minimum.at(fbuf, pix[win], fid[t[win]])
