@@ -45,6 +45,8 @@ from .settings import FitSettings
 TWO_PI = 2.0 * math.pi
 # Points used for ordering and least squares (evenly subsampled beyond this).
 _MAX_FIT_POINTS = 800
+# Points ordered by the spanning tree (a dense distance matrix: quadratic in this).
+_MAX_ORDER_POINTS = 300
 # Least-squares / re-parametrisation rounds of a Bezier fit (stops earlier once parameters settle).
 _BEZIER_ROUNDS = 12
 # Ellipses flatter than this (b / a) are a segment traced twice, not an ellipse.
@@ -232,7 +234,9 @@ def _fit_ellipse_2d(uv: np.ndarray):
 # --- Bezier -------------------------------------------------------------------------------------
 
 def order_points(P: np.ndarray) -> np.ndarray:
-    """Parameter in [0, 1] (N,) of each point along the diameter path of the points' Euclidean MST."""
+    """Parameter in [0, 1] (N,) of each point along the diameter path of the Euclidean MST of (an
+    even subsample of at most ``_MAX_ORDER_POINTS`` of) the points."""
+    P_all, P = P, _subsample(P, _MAX_ORDER_POINTS)
     D = squareform(pdist(P))
     T = minimum_spanning_tree(D)
     T = T + T.T
@@ -245,8 +249,8 @@ def order_points(P: np.ndarray) -> np.ndarray:
         path.append(int(pred[path[-1]]))
     path = path[::-1]
     s = da[path]
-    nearest = cKDTree(P[path]).query(P)[1]
-    return s[nearest] / s[-1] if s[-1] > 0 else np.linspace(0, 1, len(P))
+    nearest = cKDTree(P[path]).query(P_all)[1]
+    return s[nearest] / s[-1] if s[-1] > 0 else np.linspace(0, 1, len(P_all))
 
 
 def _bernstein(u):
@@ -313,33 +317,42 @@ def _chord_deviation(c: Curve) -> float:
 
 def candidates(P: np.ndarray, unit: float, s: FitSettings, rng: np.random.Generator,
                cls: str | None = None) -> list[Candidate]:
-    """All candidates of the allowed class(es) with their BIC, best first."""
+    """The candidates of the allowed class(es) with their BIC, best first.
+
+    Classes are tried from the simplest (line, conics, Bezier chains of 1, 2, ... segments); once a
+    candidate fits down to the noise floor no more complex one can beat it, so the rest are skipped.
+    """
     P = _subsample(P, _MAX_FIT_POINTS)
     n = len(P)
-    raw: list[tuple[Curve, str]] = []
-    if cls in (None, "line"):
-        c = fit_line(P, unit, s, rng)
-        if c is not None:
-            raw.append((c, "line"))
-    if cls in (None, "ellipse"):
-        for c in fit_conics(P, unit, s, rng):
-            raw.append((c, "circle" if c.is_circle else "ellipse"))
-    if cls in (None, "bezier"):
-        t = order_points(P)
-        for S in range(1, s.max_bezier_segments + 1):
-            c = fit_bezier(P, unit, S, t)
-            if c is not None:
-                raw.append((c, "bezier"))
     thr = s.inlier_px * unit
-    raw = [(c, kind) for c, kind in raw if kind != "ellipse" or c.b >= _MIN_ELLIPSE_RATIO * c.a]
-    if any(kind == "line" for _, kind in raw):
-        # An open curve that never leaves its chord by more than the inlier distance is the line.
-        raw = [(c, kind) for c, kind in raw if kind == "line" or c.closed or _chord_deviation(c) > thr]
     floor = (s.type_noise_px * unit) ** 2
     clip = 5 * thr
-    out = []
-    for c, kind in raw:
+    out: list[Candidate] = []
+    line_found = False
+
+    def add(c: Curve | None, kind: str) -> None:
+        if c is None or (kind == "ellipse" and c.b < _MIN_ELLIPSE_RATIO * c.a):
+            return
+        # An open curve that never leaves its chord by more than the inlier distance is the line.
+        if line_found and kind != "line" and not c.closed and _chord_deviation(c) <= thr:
+            return
         mse = float((np.minimum(residuals(c, P, unit), clip) ** 2).mean())
         k = _params(c, kind)
         out.append(Candidate(c, kind, k, mse, n * math.log(max(mse, floor)) + k * math.log(n)))
+
+    def at_floor() -> bool:
+        return any(c.mse <= floor for c in out)
+
+    if cls in (None, "line"):
+        add(fit_line(P, unit, s, rng), "line")
+        line_found = bool(out)
+    if cls in (None, "ellipse") and not at_floor():
+        for c in fit_conics(P, unit, s, rng):
+            add(c, "circle" if c.is_circle else "ellipse")
+    if cls in (None, "bezier") and not at_floor():
+        t = order_points(P)
+        for S in range(1, s.max_bezier_segments + 1):
+            add(fit_bezier(P, unit, S, t), "bezier")
+            if at_floor():
+                break
     return sorted(out, key=lambda c: c.bic)

@@ -24,8 +24,10 @@ rho(x) = d^2 (sqrt(1 + (x / d)^2) - 1) with d = ``robust_px``):
 - ``w_snap``: (d / unit)^2 for every pair of endpoints of different curves closer than ``snap_px``;
 - ``w_manhattan``: for every pair of directions (line directions, ellipse normals and, with
   ``manhattan_world_axes``, the world axes) within ``manhattan_deg`` of parallel, sin^2 of their
-  angle, and within ``manhattan_deg`` of orthogonal, cos^2, both divided by sin^2(manhattan_deg)
-  (1 at the threshold). The pairs are chosen again every iteration from the current directions.
+  angle, and within ``manhattan_deg`` of orthogonal, cos^2, times (r / unit)^2 with r the smaller
+  reach of the two curves (half a line's length, an ellipse's semi-major axis): the squared
+  displacement, in footprints, of that curve's ends by which the pair misses exactness. The pairs
+  are chosen again every iteration from the current directions.
 """
 
 from __future__ import annotations
@@ -187,9 +189,17 @@ def refine(curves: list[Curve], instances: list[Instance], views: list[ViewInput
     """
     import torch
 
-    s = settings
     if not curves:
         return [], {"iterations": 0}
+    threads = torch.get_num_threads()
+    torch.set_num_threads(settings.threads)
+    try:
+        return _refine(curves, instances, views, unit, settings, torch)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _refine(curves, instances, views, unit, s: FitSettings, torch):
     f32 = torch.float32
     P = s.samples_per_curve
     C = len(curves)
@@ -285,29 +295,38 @@ def refine(curves: list[Curve], instances: list[Instance], views: list[ViewInput
                 near = (torch.cdist(E, E) < s.snap_px * unit) & (end_owner[:, None] != end_owner[None])
                 i, j = torch.triu(near, diagonal=1).nonzero(as_tuple=True)
             terms["snap"] = (((E[i] - E[j]) ** 2).sum(-1) / unit ** 2).sum()
-        dirs = []
+        dirs, reach = [], []
         if is_line.any():
             dl = X[is_line, -1] - X[is_line, 0]
-            dirs.append(dl / dl.norm(dim=-1, keepdim=True).clamp_min(1e-12))
+            length = dl.norm(dim=-1, keepdim=True).clamp_min(1e-12)
+            dirs.append(dl / length)
+            reach.append(length[:, 0].detach() / 2)
         if is_ell.any():
-            nrm = torch.cross(model.params["e_A"], model.params["e_B"], dim=-1)
+            A, B = model.params["e_A"], model.params["e_B"]
+            nrm = torch.cross(A, B, dim=-1)
             dirs.append(nrm / nrm.norm(dim=-1, keepdim=True).clamp_min(1e-12))
+            reach.append(torch.maximum(A.norm(dim=-1), B.norm(dim=-1)).detach())
         if dirs:
-            D = torch.cat(dirs)
+            D, r = torch.cat(dirs), torch.cat(reach)
             n_free = len(D)
             if s.manhattan_world_axes:
-                D = torch.cat([D, axes])
+                D, r = torch.cat([D, axes]), torch.cat([r, torch.full((3,), float("inf"))])
             cosm = (D[:n_free] @ D.T).abs()                    # (n_free, n_all): each pair once
             with torch.no_grad():
                 upper = torch.ones_like(cosm, dtype=torch.bool)
                 upper[:, :n_free] = torch.triu(upper[:, :n_free], diagonal=1)
                 par, orth = upper & (cosm > cos_e), upper & (cosm < sin_e)
-            terms["manhattan"] = (((1 - cosm ** 2) * par).sum() + ((cosm ** 2) * orth).sum()) / sin_e ** 2
+                # How far (footprints) the nearer-sized curve's ends move per radian of the pair.
+                scale = (torch.minimum(r[:n_free, None], r[None]) / unit) ** 2
+            terms["manhattan"] = (scale * ((1 - cosm ** 2) * par + (cosm ** 2) * orth)).sum()
         return terms
 
     weights = {"points": s.w_points, "cover": s.w_cover, "mask": s.w_mask, "mask_cover": s.w_mask_cover,
                "snap": s.w_snap, "manhattan": s.w_manhattan}
     opt = torch.optim.Adam([p for p in model.params.values() if p.numel()], lr=s.lr)
+    # Cosine decay from lr to lr_final: Adam's steps are ~lr whatever the gradient, so a constant
+    # rate leaves every parameter jittering by ~lr (1 mm) around its optimum.
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=max(1, s.iterations), eta_min=s.lr_final)
     for it in range(s.iterations):
         X = _samples(model, torch)
         if use_2d and it % max(1, s.visibility_every) == 0:
@@ -316,6 +335,7 @@ def refine(curves: list[Curve], instances: list[Instance], views: list[ViewInput
         opt.zero_grad()
         loss.backward()
         opt.step()
+        sched.step()
     with torch.no_grad():
         X = _samples(model, torch)
         if use_2d:

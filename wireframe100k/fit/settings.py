@@ -32,6 +32,7 @@ class FitSettings:
     # --- joint refinement (fit.refine) ------------------------------------------------------
     iterations: int = 300
     lr: float = 1e-3                    # Adam, on parameters in metres (and radians for arcs)
+    lr_final: float = 1e-4              # cosine decay to this by the last iteration (= lr: constant)
     samples_per_curve: int = 64         # polyline vertices per curve in the losses
     max_points_per_curve: int = 512    # 3D targets per curve (voxel points, evenly subsampled)
     max_pixels_per_view: int = 128      # 2D targets per curve and view (evenly subsampled)
@@ -48,6 +49,8 @@ class FitSettings:
     w_manhattan: float = 0.5            # conditional Manhattan term
     manhattan_deg: float = 5.0          # directions within this of parallel / orthogonal
     manhattan_world_axes: bool = True   # the world axes take part as fixed directions
+    threads: int = 1                    # torch threads while refining: the ops are small, and more
+                                        # threads only contend (several times slower on 2 busy cores)
     snap_final: bool = True             # merge snapped line / Bezier endpoints exactly at the end
     # --- instances ---------------------------------------------------------------------------
     min_score: float = 0.0              # predicted instances scored below this are not fitted

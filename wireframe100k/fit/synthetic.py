@@ -105,3 +105,36 @@ def synthetic_model(name: str = "simple", n_views: int = 12, rng: np.random.Gene
                               fg=(face >= 0) & (face < n_obj), camera=cam, yx=vm.yx, ids=vm.ids,
                               visible=vm.visible))
     return ModelData(model_id=doc.model_id, curves=doc, scene={"synthetic": name}, views=views)
+
+
+def drop_pixels(model, fraction: float, rng: np.random.Generator):
+    """A copy of ``model`` with ``fraction`` of every view's curve pixels deleted at random."""
+    from dataclasses import replace
+
+    views = []
+    for v in model.views:
+        keep = rng.random(len(v.ids)) >= fraction
+        views.append(replace(v, yx=v.yx[keep], ids=v.ids[keep]))
+    return replace(model, views=views)
+
+
+def swap_ids(model, fraction: float, rng: np.random.Generator):
+    """A copy of ``model`` where ``fraction`` of the (instance, view) occurrences carry a wrong id:
+    random pairs of instances seen in the same view exchange their ids in that view."""
+    from dataclasses import replace
+
+    present = [np.unique(v.ids) for v in model.views]
+    n_swaps = int(round(fraction * sum(len(p) for p in present) / 2))
+    ids = [v.ids.copy() for v in model.views]
+    done: set[tuple[int, int]] = set()
+    while n_swaps > 0:
+        vi = int(rng.integers(len(ids)))
+        free = [int(c) for c in present[vi] if (vi, int(c)) not in done]
+        if len(free) < 2:
+            continue
+        a, b = rng.choice(free, size=2, replace=False)
+        orig = model.views[vi].ids
+        ids[vi][orig == a], ids[vi][orig == b] = b, a
+        done |= {(vi, int(a)), (vi, int(b))}
+        n_swaps -= 1
+    return replace(model, views=[replace(v, ids=i) for v, i in zip(model.views, ids)])
