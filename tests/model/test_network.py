@@ -52,10 +52,11 @@ def test_same_seed_same_weights_and_global_rng_untouched():
     assert not torch.equal(a.query_decoder.query_feat.weight, c.query_decoder.query_feat.weight)
 
 
-def test_views_are_a_set_and_masks_follow_their_view(sample):
+@pytest.mark.parametrize("encoder", ["conv", "vit"])
+def test_views_are_a_set_and_masks_follow_their_view(sample, encoder):
     """Permuting the views permutes the per-view masks and leaves each query's class unchanged:
     a query is one curve across all views, not tied to a view slot."""
-    model = tiny()
+    model = tiny(encoder)
     b = collate([sample])
     perm = torch.tensor([2, 0, 1])
     with torch.no_grad():
@@ -128,3 +129,18 @@ def test_attention_mask_dilates_thin_curves_and_falls_back_to_everywhere():
     mask2 = torch.cat([mask_lo, mask_lo], 1)
     two = attention_mask(embed, mask2, (8, 8), 1, torch.tensor([[True, False]])).reshape(1, 2, 2, 64)
     assert two[0, :, 1].all() and not two[0, 1, 0].any()
+
+
+def test_views_see_each_other(sample):
+    """Cross-view attention: view 0's per-pixel embeddings depend on view 1's image (encoder), and
+    so do the queries; without cross-view layers only the queries do."""
+    b = collate([sample])
+    other = b["images"].clone()
+    other[:, 1] = other[:, 1].flip(-1)
+    for layers, emb_changes in ((1, True), (0, False)):
+        model = tiny(cross_view_layers=layers)
+        with torch.no_grad():
+            o1, o2 = (model(x, b["depth"], b["view_valid"]) for x in (b["images"], other))
+            e1, e2 = model.pixel_embedding(o1, 0, [0]), model.pixel_embedding(o2, 0, [0])
+        assert ((e1 - e2).abs().max() > 1e-3) == emb_changes
+        assert (o1.mask_embed - o2.mask_embed).abs().max() > 1e-3

@@ -6,7 +6,7 @@ model is built and trained, so they live with the model and travel inside its ch
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, fields
 from typing import Optional
 
 # Class ids: ``wireframe100k.curves.CURVE_CLASS_IDS`` (line 0, ellipse 1, bezier 2) plus "none".
@@ -18,7 +18,7 @@ NUM_CLASSES = 4
 class ModelConfig:
     """Architecture. Strides are relative to the (padded) input image."""
 
-    encoder: str = field(default="conv", metadata={"help": "conv | vit | dinov2 (see encoder.py)"})
+    encoder: str = "conv"       # conv | vit | dinov2 (encoder.py)
     encoder_channels: tuple = (32, 64, 96, 128)  # conv encoder, strides 4, 8, 16, 32
     vit_dim: int = 192          # from-scratch ViT ("vit") width, depth, heads, patch size
     vit_depth: int = 4
@@ -67,7 +67,7 @@ class LossConfig:
     cost_dice: float = 5.0
     points_per_view: int = 4096
     curve_ratio: float = 0.75       # share of sampled points on / around ground-truth curve pixels
-    near_px: int = 2                # "around": ground-truth curve pixels dilated by this many pixels
+    near_px: int = 2                # "around": within this radius (px) of a ground-truth curve pixel
     skeleton_iters: int = 3         # soft-skeleton iterations (enough for curves a few pixels wide)
     depth_tau: float = 0.05         # relative depth step between neighbours that is still "smooth"
     dense_max_masks: int = 32       # (curve, view) pairs per sample that get the dense losses
