@@ -72,7 +72,7 @@ def ceiling(urls: list[str]) -> dict:
     return {"views": n, "wall": time.perf_counter() - t0, "cpu": _cpu() - c0}
 
 
-def loader(split: str, workers: int, masks: str, epoch: int) -> dict:
+def loader(split: str, workers: int, masks: str, image_dtype: str, epoch: int) -> dict:
     """One epoch of ``Wireframe100K`` (views 2-12) through a DataLoader: wall-clock rate after
     the first sample (worker start-up excluded), and CPU seconds of everything (main process and
     workers, start-up included) for all views."""
@@ -80,7 +80,7 @@ def loader(split: str, workers: int, masks: str, epoch: int) -> dict:
 
     from wireframe100k.data import Wireframe100K
 
-    ds = Wireframe100K(split, views=(2, 12), seed=0, masks=masks)
+    ds = Wireframe100K(split, views=(2, 12), seed=0, masks=masks, image_dtype=image_dtype)
     ds.set_epoch(epoch)
     dl = torch.utils.data.DataLoader(ds, batch_size=None, num_workers=workers,
                                      prefetch_factor=4 if workers else None)
@@ -116,12 +116,12 @@ def main() -> None:
             build["build_seconds"] = round(time.perf_counter() - t0, 1)
             split = str(Path(tmp) / "split")
         urls = shard_urls(split)
-        configs = [(w, m) for m in ("dense", "sparse") for w in (0, 1, 2)]
+        configs = [(w, m, "float32") for m in ("dense", "sparse") for w in (0, 1, 2)] + [(1, "sparse", "uint8")]
         runs: dict = {"ceiling": []}
         for r in range(args.rounds):
             runs["ceiling"].append(ceiling(urls))
-            for w, m in configs:
-                runs.setdefault((w, m), []).append(loader(split, w, m, epoch=r))
+            for c in configs:
+                runs.setdefault(c, []).append(loader(split, *c, epoch=r))
         ceil_wall = max(x["views"] / x["wall"] for x in runs["ceiling"])
         ceil_cpu = max(x["views"] / x["cpu"] for x in runs["ceiling"])
         result = {"build": build, "cpu_count": os.cpu_count(), "load_average": os.getloadavg(),
@@ -130,17 +130,17 @@ def main() -> None:
                           "involved (robust to other load on the machine)",
                   "ceiling_1core": {"views_per_s": round(ceil_wall, 1), "views_per_cpu_s": round(ceil_cpu, 1)},
                   "loader": []}
-        for w, m in configs:
-            wall = max(x["views"] / x["wall"] for x in runs[(w, m)])
-            cpu = max(x["all_views"] / x["cpu"] for x in runs[(w, m)])
+        for w, m, dt in configs:
+            wall = max(x["views"] / x["wall"] for x in runs[(w, m, dt)])
+            cpu = max(x["all_views"] / x["cpu"] for x in runs[(w, m, dt)])
             result["loader"].append({
-                "workers": w, "masks": m, "views_per_s": round(wall, 1),
+                "workers": w, "masks": m, "images": dt, "views_per_s": round(wall, 1),
                 "views_per_s_per_worker": round(wall / max(1, w), 1),
                 "views_per_cpu_s": round(cpu, 1), "fraction_of_ceiling_per_cpu_s": round(cpu / ceil_cpu, 3)})
-        one = [x for x in result["loader"] if x["workers"] == 1]
+        one = {f'{x["masks"]}/{x["images"]}': x for x in result["loader"] if x["workers"] == 1}
         result["goals"] = {
-            "views_per_cpu_s>=100": {x["masks"]: x["views_per_cpu_s"] >= 100 for x in one},
-            "fraction_of_ceiling>=0.8": {x["masks"]: x["fraction_of_ceiling_per_cpu_s"] >= 0.8 for x in one},
+            "views_per_cpu_s>=100": {k: x["views_per_cpu_s"] >= 100 for k, x in one.items()},
+            "fraction_of_ceiling>=0.8": {k: x["fraction_of_ceiling_per_cpu_s"] >= 0.8 for k, x in one.items()},
         }
     print(json.dumps(result, indent=1))
 

@@ -161,3 +161,18 @@ def test_corrupt_member_names_shard_and_member(built, tmp_path):
     bad.write_bytes(bytes(data))
     with pytest.raises(DataError, match=rf"{bad}: member {member}: not a readable EXR"):
         list(iter_models(bad))
+
+
+def test_model_folder_with_a_missing_or_bad_file(built, tmp_path):
+    import shutil
+
+    src = built["models"][built["ids"][0]]
+    d = tmp_path / "m"
+    shutil.copytree(src, d)
+    (d / "v001.depth.exr").unlink()
+    with pytest.raises(DataError, match=rf"{d}: member v001.depth.exr: missing"):
+        read_model(d)
+    shutil.copy(src / "v001.depth.exr", d / "v001.depth.exr")
+    (d / "v002.rgb.png").write_bytes(layout.encode_png(np.zeros((5, 7, 3), np.uint8)))
+    with pytest.raises(DataError, match=r"v002.rgb.png: image is 7x5 but view.json says 64x48"):
+        read_model(d)

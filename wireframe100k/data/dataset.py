@@ -9,8 +9,8 @@ worker (which gets a fresh copy of the dataset each epoch) needs no other state:
 2. ``split_by_node`` (``rank`` / ``world_size`` given, else ``torch.distributed`` or the
    ``RANK`` / ``WORLD_SIZE`` variables) then ``wds.split_by_worker``: every shard goes to exactly
    one (rank, worker), so each model is seen exactly once per epoch across all of them;
-3. shard tars streamed (``reader.iter_shard_members``); the sample's views are chosen here and
-   the other views' bytes dropped before anything is decoded;
+3. shard tars read (``reader.iter_shard_members``); the sample's views are chosen from the
+   member names, and only their members are read (local shards) or kept (streamed URLs);
 4. ``wds.shuffle`` over a small buffer of models (seeded by seed, epoch, rank, worker);
 5. decoding of the chosen views only, resize / augmentation, tensors.
 

@@ -2,9 +2,9 @@
 
 Arrays of a sample with V views of Ho x Wo pixels and Q curve instances (see ``make_sample``):
 
-- ``view_ids`` (V,) int64; ``images`` (V, 3, Ho, Wo) float32 in [0, 1] (or uint8); ``depth`` (V, 1, Ho, Wo)
-  float32 metres; ``fg`` (V, 1, Ho, Wo) float32 {0, 1}; ``K`` (V, 3, 3) (updated for the resize and
-  crop) and ``w2c`` (V, 4, 4) float32;
+- ``view_ids`` (V,) int64; ``images`` (V, 3, Ho, Wo) float32 in [0, 1] (or uint8 0-255);
+  ``depth`` (V, 1, Ho, Wo) float32 metres; ``fg`` (V, 1, Ho, Wo) float32 {0, 1}; ``K`` (V, 3, 3)
+  (updated for the resize and crop) and ``w2c`` (V, 4, 4) float32;
 - ``curve_ids`` (Q,) int64: the sorted ids of the curves with at least one pixel in a chosen view
   (after cropping); ``curve_types`` (Q,) int64 (``curves.CURVE_CLASS_IDS``);
 - ``curve_pixels`` (N, 4) int64 rows (v, q, y, x): the instance masks in sparse form, sorted;
@@ -29,11 +29,11 @@ _ARC_SAMPLES = 256  # per piece (a full curve or one Bezier segment) for arc-len
 
 
 def choose_views(available: list[int], views, view_ids, rng: np.random.Generator) -> list[int]:
-    """The view indices of one sample, sorted.
+    """The view indices of one sample.
 
-    ``view_ids``: an explicit list (evaluation); every one must exist. Otherwise ``views``: an int
+    ``view_ids``: an explicit list (evaluation), kept in its order; every one must exist. Otherwise ``views``: an int
     V or an inclusive range (lo, hi) from which V is drawn uniformly; V views are then drawn
-    without replacement. A model with fewer views than V gives all it has.
+    without replacement and sorted. A model with fewer views than V gives all it has.
     """
     if view_ids is not None:
         missing = sorted(set(view_ids) - set(available))

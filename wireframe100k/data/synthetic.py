@@ -18,7 +18,7 @@ import cv2
 import numpy as np
 
 from .. import layout
-from ..cameras import Camera, focal_from_fov, intrinsics, look_at, project
+from ..cameras import Camera, focal_from_fov, intrinsics, look_at
 from ..curves import BezierChain, CurvesDocument, Ellipse, Line
 
 HALF = 0.3  # half side of the box, metres
