@@ -8,7 +8,8 @@ import pytest
 import torch
 
 from wireframe100k.data import collate
-from wireframe100k.model.config import ModelConfig
+from wireframe100k.curves import CURVE_CLASS_IDS
+from wireframe100k.model.config import NONE_CLASS, NUM_CLASSES, ModelConfig
 from wireframe100k.model.network import build_model
 from wireframe100k.model.query_decoder import attention_mask
 from wireframe100k.model.synthetic import synthetic_sample
@@ -24,6 +25,11 @@ def tiny(encoder="conv", **kw):
 @pytest.fixture(scope="module")
 def sample():
     return synthetic_sample(np.random.default_rng(5), n_views=3, size=64, n_curves=3)
+
+
+def test_class_ids_are_the_shared_ones_plus_none():
+    assert CURVE_CLASS_IDS == {"line": 0, "ellipse": 1, "bezier": 2}
+    assert (NONE_CLASS, NUM_CLASSES) == (3, 4)
 
 
 @pytest.mark.parametrize("encoder", ["conv", "vit"])

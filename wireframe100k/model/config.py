@@ -9,9 +9,11 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, fields
 from typing import Optional
 
+from ..curves import CURVE_CLASS_IDS
+
 # Class ids: ``wireframe100k.curves.CURVE_CLASS_IDS`` (line 0, ellipse 1, bezier 2) plus "none".
-NONE_CLASS = 3
-NUM_CLASSES = 4
+NONE_CLASS = len(CURVE_CLASS_IDS)
+NUM_CLASSES = NONE_CLASS + 1
 
 
 @dataclass(frozen=True)
