@@ -165,8 +165,9 @@ class AssetsConfig(_Section):
 class MaskConfig(_Section):
     width_px: float = Field(default=2.0, gt=0, description="line width of curve masks, pixels")
     curves: Literal["sharp", "non_seam", "all"] = "sharp"
-    min_visible_px: float = Field(default=8.0, ge=0, description="drop a curve from a view below this "
-                                  "many pixels (8: corner stubs of hidden curves, measured at 3-7 px)")
+    min_visible_px: float = Field(default=10.0, ge=0, description="drop a curve from a view below this "
+                                  "many pixels (corner stubs of hidden curves measured at 2-8 px; a curve "
+                                  "visible over 3.5 px of length has about 10)")
     depth_tolerance_m: float = Field(
         default=1e-3, ge=0, description="visibility: absolute depth slack, m (twice the default mesh "
         "deflection of a 1 m object, so a point on the exact surface is not hidden by its facets)")
