@@ -4,12 +4,13 @@
     .venv/bin/python benchmarks/bench_masks.py --quality  # label accuracy against exact ray casting
 
 Speed: ``curve_masks`` (sampling, projection, depth test, pixel stamps, sorting) timed from plain
-``Curve`` objects ("cold", what one call costs) and from ``PreparedCurves`` (what each view costs in
-``write_model_masks``, which prepares a model's curves once), median of repeated runs, beside the
-20 ms target. The target is checked on CPU time of the one (numpy/OpenCV single-threaded) core;
-wall time is printed beside it, as is the load average (on a shared machine wall time also
-counts other processes' turns on the core). The scene: 8 boxes (96 edges), 2 circles and 2 Bezier arcs on their tops, depth from
-the z-buffer. Also timed: the z-buffer of that scene and the QA figures of one view.
+``Curve`` objects ("cold", what one call costs) and from ``PreparedCurves`` (what each view costs
+in ``write_model_masks``, which prepares a model's curves once), median of repeated runs, beside
+the 20 ms target. The target is checked on CPU time of the one (numpy/OpenCV single-threaded)
+core; wall time is printed beside it, as is the load average (on a shared machine wall time also
+counts other processes' turns on the core). The scene: 8 boxes (96 edges), 2 circles and 2 Bezier
+arcs on their tops, depth from the z-buffer. Also timed: the z-buffer of that scene and the QA
+figures of one view.
 
 Quality (the measurements behind docs/masks.md): random cameras around three synthetic scenes
 (two boxes, a step with concave creases, a plate with a hole), exact visibility by ray casting,

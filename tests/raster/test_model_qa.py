@@ -134,7 +134,8 @@ def test_qa_view_figures_see_shifted_and_missing_labels():
     assert good["discontinuity_share"] >= 0.99 and good["undrawn_share"] < 0.01
     assert good["reprojection_median_rel"] < 0.01 and good["pixels"] == len(vm.ids)
     shifted = qa.qa_view(pc, cam, depth, np.clip(vm.yx.astype(int) + [0, 7], 0, 255), vm.ids, CFG)
-    assert shifted["discontinuity_share"] < 0.6 and shifted["undrawn_share"] > 0.9
+    # (a line shifted along itself still covers itself: not all its length is undrawn)
+    assert shifted["discontinuity_share"] < 0.6 and shifted["undrawn_share"] > 0.5
     # one curve's pixels left out: its visible length is what is undrawn
     cid = max(vm.visible, key=vm.visible.get)
     keep = vm.ids != cid

@@ -83,7 +83,8 @@ def cmd_qa(args) -> int:
         m = qa_model(src, cfg)
         models.append(m)
         print(f"{m['model_id']:<24}{m['views']:>6}{m['pixels']:>10}{m['discontinuity_share']:>12.4f}"
-              f"{m['undrawn_share']:>10.4f}{format_figure(m['reprojection_median_px'], 3)}{len(m['single_view_curves']):>8}")
+              f"{m['undrawn_share']:>10.4f}{format_figure(m['reprojection_median_px'], 3)}"
+              f"{len(m['single_view_curves']):>8}")
     summary = summarize(models, cfg)
     print(format_summary(summary))
     if args.json:

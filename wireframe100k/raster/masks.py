@@ -178,7 +178,8 @@ class PreparedCurves:
         rank = np.arange(len(owner)) - start[owner] - first[owner, piece]
         step = np.where(count > 0, Lp / np.maximum(count, 1), 0.0)  # (C, K)
         step = np.concatenate([step, np.zeros((len(index), 1))], axis=1)
-        local = np.minimum(piece, K - 1) * (L[owner] / K) + np.where(piece < K, rank * step[owner, piece], L[owner] / K)
+        piece_len = L[owner] / K  # the end point sits one piece length after the start of the last
+        local = np.minimum(piece, K - 1) * piece_len + np.where(piece < K, rank * step[owner, piece], piece_len)
         s = self.offsets[index][owner] + local
         pts = np.stack([np.interp(s, self._s, self._p[:, j]) for j in range(3)], axis=1)
         return pts, owner, step[owner, piece]

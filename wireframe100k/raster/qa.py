@@ -4,8 +4,8 @@
   rendered depth or of the surface seen (a crease): curves are where surfaces break, so a mask
   pixel far from any break is a misplaced label (wrong camera, shifted depth, stale masks).
 - ``undrawn_share``: the share of sharp-curve length that the visibility test calls visible but
-  whose nearest pixel is not in that curve's mask (curves dropped by ``min_visible_px``, stale or
-  foreign masks).
+  that has no pixel of its curve's mask within the 3 x 3 pixels around it (curves dropped by
+  ``min_visible_px``, stale or foreign masks).
 - ``reprojection_error``: mask pixels lifted through the depth map, distance to their own curve.
 - single-view curves: curves visible in exactly one view, which cannot be associated across views.
 
@@ -149,8 +149,10 @@ def _polyline_distance(pts: np.ndarray, q: np.ndarray, tree) -> np.ndarray:
 
 def undrawn_length(prepared: PreparedCurves, camera: Camera, depth, yx, ids, cfg: MaskConfig,
                    where: str = "depth") -> tuple[float, float]:
-    """(visible sharp-curve length whose nearest pixel is not in the curve's mask, visible
-    sharp-curve length), metres, by the same sampling and visibility test as ``curve_masks``."""
+    """(visible sharp-curve length with no pixel of its curve's mask in the 3 x 3 pixels around
+    it, visible sharp-curve length), metres, by the same sampling and visibility test as
+    ``curve_masks``. (The 3 x 3 block, not the nearest pixel: a band narrower than sqrt(2) px
+    does not always hold the nearest pixel of each point of its curve.)"""
     test = VisibilityTest(camera, depth, cfg, where)
     sel = prepared.subset("sharp")
     if len(sel) == 0:
@@ -164,11 +166,16 @@ def undrawn_length(prepared: PreparedCurves, camera: Camera, depth, yx, ids, cfg
     ok[ok] = prepared.ids[sel][rank[ok]] == np.asarray(ids)[ok]
     yx = np.asarray(yx).astype(np.int64)
     drawn_keys = np.unique(rank[ok] * (H * W) + yx[ok, 0] * W + yx[ok, 1])
-    x = np.clip(np.rint(uv[vis, 0]).astype(np.int64), 0, W - 1)
-    y = np.clip(np.rint(uv[vis, 1]).astype(np.int64), 0, H - 1)
-    keys = owner[vis] * (H * W) + y * W + x
-    pos = np.searchsorted(drawn_keys, keys)
-    drawn = (pos < len(drawn_keys)) & (drawn_keys[np.minimum(pos, len(drawn_keys) - 1)] == keys)
+    x0 = np.rint(uv[vis, 0]).astype(np.int64)
+    y0 = np.rint(uv[vis, 1]).astype(np.int64)
+    drawn = np.zeros(len(x0), dtype=bool)
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            x, y = x0 + dx, y0 + dy
+            keys = owner[vis] * (H * W) + np.clip(y, 0, H - 1) * W + np.clip(x, 0, W - 1)
+            pos = np.minimum(np.searchsorted(drawn_keys, keys), max(len(drawn_keys) - 1, 0))
+            inside = (x >= 0) & (x < W) & (y >= 0) & (y < H)
+            drawn |= inside & (drawn_keys[pos] == keys) if len(drawn_keys) else False
     step = weight[vis]  # the arc length each sample stands for
     return float(step[~drawn].sum()), float(step.sum())
 

@@ -54,7 +54,8 @@ def view_grid(model, thumb: int = 256, cols: int | None = None) -> np.ndarray:
     for k, v in enumerate(model.views):
         label = f"v{v.index:03d}  {len(np.unique(v.ids))} curves"
         r, c = divmod(k, cols)
-        grid[r * thumb:(r + 1) * thumb, c * thumb:(c + 1) * thumb] = _thumb(overlay(v.rgb, v.yx, v.ids), thumb, label)
+        tile = _thumb(overlay(v.rgb, v.yx, v.ids), thumb, label)
+        grid[r * thumb:(r + 1) * thumb, c * thumb:(c + 1) * thumb] = tile
     return grid
 
 
