@@ -8,8 +8,9 @@ Candidates (numpy / scipy / OpenCV):
   plane, a RANSAC circle (3-point circumcircles) refined by geometric least squares, and a direct
   least-squares ellipse (Fitzgibbon, ``cv2.fitEllipseDirect``) on the circle's wider neighbourhood,
   trimmed once. An arc when the points' angles leave a gap above ``closed_gap_deg``.
-- ``bezier`` chains of 1..``max_bezier_segments`` cubic segments: the points are ordered along the
-  diameter path of their Euclidean minimum spanning tree (works for any open curve, not just
+- ``bezier`` chains of 1..``max_bezier_segments`` cubic segments: isolated points are dropped
+  (``sparse_outliers``), the rest are ordered along the diameter path of their Euclidean minimum
+  spanning tree (works for any open curve, not just
   ones monotone along a principal axis), parametrised by arc length along that path, fitted by
   linear least squares (C0 chain, shared joints), then three rounds of parameter correction
   (each point re-parametrised at its nearest curve point) with trimming of points beyond
@@ -153,18 +154,67 @@ def _arc_range(angles: np.ndarray, closed_gap: float) -> tuple[float, float]:
     return float(t0), float(t1 if t1 > t0 else t1 + TWO_PI)
 
 
-def _ellipse_3d(P, inl_pts, o, normal, e1, e2, c2, a, b, major2, closed_gap) -> Ellipse | None:
-    if not (a > 0 and b > 0 and np.isfinite([a, b]).all()):
+def _sampson(uv: np.ndarray, c2, a: float, b: float, major2) -> np.ndarray:
+    """First-order (Sampson) distance (N,) of 2D points to an ellipse (centre, semi-axes, major dir)."""
+    d = uv - np.asarray(c2)
+    x = d @ np.asarray(major2)
+    y = d @ np.array([-major2[1], major2[0]])
+    F = (x / a) ** 2 + (y / b) ** 2 - 1
+    g = 2 * np.sqrt((x / a ** 2) ** 2 + (y / b ** 2) ** 2)
+    return np.abs(F) / np.maximum(g, 1e-12)
+
+
+def _ellipse_3d(plane, c2, a, b, major2, pts: np.ndarray, closed_gap: float) -> Ellipse | None:
+    """The 3D ellipse of in-plane parameters, spanning the angles of ``pts`` (its inliers) but for
+    their largest gap when it exceeds ``closed_gap``."""
+    o, normal, e1, e2 = plane
+    if not (a > 0 and b > 0 and np.isfinite([a, b]).all()) or len(pts) < 3:
         return None
     center = o + c2[0] * e1 + c2[1] * e2
     major = major2[0] * e1 + major2[1] * e2
     major = major / np.linalg.norm(major)
-    normal = normal - (normal @ major) * major
-    normal = normal / np.linalg.norm(normal)
     minor = np.cross(normal, major)
-    q = inl_pts - center
+    q = pts - center
     t0, t1 = _arc_range(np.arctan2((q @ minor) / b, (q @ major) / a), closed_gap)
-    return Ellipse(id=0, center=center, normal=normal, major=major, a=max(a, b), b=min(a, b), t0=t0, t1=t1)
+    return Ellipse(id=0, center=center, normal=normal, major=major, a=a, b=b, t0=t0, t1=t1)
+
+
+def _ransac_circle(Q, thr, iters, unit, rng):
+    """Circle (centre (2,), radius) through most of the 2D points Q, refined by least squares."""
+    cen, rad = _circumcircles(Q, rng.integers(len(Q), size=(iters, 3)))
+    ok = np.isfinite(rad) & (rad > unit) & (rad < 1e3 * (np.ptp(Q, axis=0).max() + unit))
+    if not ok.any():
+        return None
+    cen, rad = cen[ok], rad[ok]
+    dist = np.abs(np.linalg.norm(Q[None] - cen[:, None], axis=2) - rad[:, None])
+    best = int(np.argmax((dist < thr).sum(axis=1)))
+    inl = dist[best] < thr
+    if inl.sum() < 5:
+        return None
+    fit = least_squares(lambda x: np.linalg.norm(Q[inl] - x[:2], axis=1) - x[2],
+                        np.r_[cen[best], rad[best]], method="lm")
+    return fit.x[:2], abs(float(fit.x[2]))
+
+
+def _ransac_ellipse(Q, thr, iters, rng):
+    """Ellipse through most of the 2D points Q: direct fits of 6-point samples scored by Sampson
+    distance, then refits on the inliers (twice)."""
+    best, best_n = None, -1
+    for idx in rng.integers(len(Q), size=(iters, 6)):
+        e = _fit_ellipse_2d(Q[idx])
+        if e is None:
+            continue
+        n = int((_sampson(Q, *e) < thr).sum())
+        if n > best_n:
+            best, best_n = e, n
+    for _ in range(2):
+        if best is None:
+            return None
+        inl = _sampson(Q, *best) < thr
+        if inl.sum() < 6:
+            return None
+        best = _fit_ellipse_2d(Q[inl])
+    return best
 
 
 def fit_conics(P: np.ndarray, unit: float, s: FitSettings, rng: np.random.Generator) -> list[Ellipse]:
@@ -174,55 +224,34 @@ def fit_conics(P: np.ndarray, unit: float, s: FitSettings, rng: np.random.Genera
     if pl is None:
         return []
     o, normal, e1, e2, inl = pl
-    uv = np.stack([(P - o) @ e1, (P - o) @ e2], axis=1)
-    Q = uv[inl]
+    plane = (o, normal, e1, e2)
+    Q = np.stack([(P[inl] - o) @ e1, (P[inl] - o) @ e2], axis=1)
     closed_gap = math.radians(s.closed_gap_deg)
     out = []
-    idx = rng.integers(len(Q), size=(s.ransac_iterations, 3))
-    cen, rad = _circumcircles(Q, idx)
-    ok = np.isfinite(rad) & (rad > unit) & (rad < 1e3 * (np.ptp(Q, axis=0).max() + unit))
-    if ok.any():
-        cen, rad = cen[ok], rad[ok]
-        dist = np.abs(np.linalg.norm(Q[None] - cen[:, None], axis=2) - rad[:, None])
-        best = int(np.argmax((dist < thr).sum(axis=1)))
-        cinl = dist[best] < thr
-        if cinl.sum() >= 5:
-            fit = least_squares(lambda x: np.linalg.norm(Q[cinl] - x[:2], axis=1) - x[2],
-                                np.r_[cen[best], rad[best]], method="lm")
-            cx, cy, r = fit.x
-            r = abs(r)
-            pts3 = P[inl][np.abs(np.linalg.norm(Q - [cx, cy], axis=1) - r) < thr]
-            if len(pts3) >= 3:
-                c = _ellipse_3d(P, pts3, o, normal, e1, e2, (cx, cy), r, r, (1.0, 0.0), closed_gap)
-                if c is not None:
-                    out.append(c)
-                # The ellipse fit starts from the circle's wide neighbourhood (robust to outliers
-                # in the plane), then refits once on its own inliers.
-                near = np.abs(np.linalg.norm(Q - [cx, cy], axis=1) - r) < max(0.5 * r, 5 * thr)
-                e = _fit_ellipse_2d(Q[near])
-                if e is not None:
-                    c2, a, b, m2 = e
-                    cand = _ellipse_3d(P, P[inl][near], o, normal, e1, e2, c2, a, b, m2, closed_gap)
-                    if cand is not None:
-                        d = residuals(cand, P[inl], unit)
-                        keep = d < 3 * thr
-                        e = _fit_ellipse_2d(Q[keep]) if keep.sum() >= 6 else None
-                        if e is not None:
-                            c2, a, b, m2 = e
-                            cand = _ellipse_3d(P, P[inl][keep], o, normal, e1, e2, c2, a, b, m2, closed_gap)
-                        if cand is not None:
-                            out.append(cand)
-    return out
+    circle = _ransac_circle(Q, thr, s.ransac_iterations, unit, rng)
+    if circle is not None:
+        c2, r = circle
+        near = np.abs(np.linalg.norm(Q - c2, axis=1) - r) < thr
+        out.append(_ellipse_3d(plane, c2, r, r, (1.0, 0.0), P[inl][near], closed_gap))
+    ellipse = _ransac_ellipse(Q, thr, max(1, s.ransac_iterations // 4), rng)
+    if ellipse is not None:
+        near = _sampson(Q, *ellipse) < thr
+        out.append(_ellipse_3d(plane, *ellipse, P[inl][near], closed_gap))
+    return [c for c in out if c is not None]
 
 
 def _fit_ellipse_2d(uv: np.ndarray):
-    """Direct least-squares ellipse of 2D points: (centre (2,), a, b, major direction (2,)) or None."""
-    if len(uv) < 6:
+    """Direct least-squares ellipse of 2D points: (centre (2,), a, b, major direction (2,)), a >= b,
+    or None."""
+    if len(uv) < 5:
         return None
     mu = uv.mean(axis=0)
     scale = float(np.abs(uv - mu).max()) or 1.0
     pts = ((uv - mu) / scale).astype(np.float32)
-    (cx, cy), (w, h), ang = cv2.fitEllipseDirect(pts)
+    try:
+        (cx, cy), (w, h), ang = cv2.fitEllipseDirect(pts)
+    except cv2.error:
+        return None
     if not (w > 0 and h > 0) or not np.isfinite([cx, cy, w, h, ang]).all():
         return None
     th = math.radians(ang)
@@ -275,7 +304,12 @@ def _chain(ctrl: np.ndarray, S: int) -> BezierChain:
 
 
 def fit_bezier(P: np.ndarray, unit: float, S: int, t: np.ndarray) -> BezierChain | None:
-    """A C0 chain of S cubic segments fitted to points P (N, 3) with initial parameters t (N,)."""
+    """A C0 chain of S cubic segments fitted to points P (N, 3) with initial parameters t (N,).
+
+    After each least-squares fit every point is re-parametrised at its nearest curve point, points
+    beyond 3x the median residual are left out of the next fit, and the kept points' parameters are
+    stretched back to [0, 1], so that the chain ends where the data end.
+    """
     if len(P) < 3 * S + 1:
         return None
     keep = np.ones(len(P), dtype=bool)
@@ -285,14 +319,25 @@ def fit_bezier(P: np.ndarray, unit: float, S: int, t: np.ndarray) -> BezierChain
         A = _chain_design(t[keep], S)
         ctrl = np.linalg.lstsq(A, P[keep], rcond=None)[0]
         curve = _chain(ctrl, S)
-        # Re-parametrise every point at its nearest point of the curve (dense table of parameters).
         d, j = cKDTree(curve.points(tt * S)).query(P)
-        moved = np.abs(tt[j] - t).max()
-        t = tt[j]
         keep = d <= max(3 * np.median(d), unit)
-        if keep.sum() < 3 * S + 1 or moved < 1e-3:
+        if keep.sum() < 3 * S + 1:
+            break
+        lo, hi = tt[j][keep].min(), tt[j][keep].max()
+        t_new = (tt[j] - lo) / max(hi - lo, 1e-9)
+        moved = np.abs(t_new - t)[keep].max()
+        t = t_new
+        if moved < 1e-3:
             break
     return curve
+
+
+def sparse_outliers(P: np.ndarray, unit: float, k: int = 4) -> np.ndarray:
+    """Mask (N,) of points whose k-th nearest neighbour is farther than 5 footprints: lifted curve
+    points are a dense band (voxels a footprint apart), an isolated point is not on it."""
+    if len(P) <= k:
+        return np.zeros(len(P), dtype=bool)
+    return cKDTree(P).query(P, k=k + 1)[0][:, k] > 5 * unit
 
 
 # --- selection ----------------------------------------------------------------------------------
@@ -350,9 +395,10 @@ def candidates(P: np.ndarray, unit: float, s: FitSettings, rng: np.random.Genera
         for c in fit_conics(P, unit, s, rng):
             add(c, "circle" if c.is_circle else "ellipse")
     if cls in (None, "bezier") and not at_floor():
-        t = order_points(P)
+        dense = P[~sparse_outliers(P, unit)]
+        t = order_points(dense)
         for S in range(1, s.max_bezier_segments + 1):
-            add(fit_bezier(P, unit, S, t), "bezier")
+            add(fit_bezier(dense, unit, S, t), "bezier")
             if at_floor():
                 break
     return sorted(out, key=lambda c: c.bic)

@@ -9,7 +9,12 @@ For one view with depth (H, W) camera z (0 = no hit), camera K / w2c and instanc
 2. *Behind an edge* (depth discontinuity): a mask pixel next to an occluding edge may see the
    farther surface behind it. A pixel is kept only if its depth is within ``depth_jump_px``
    footprints (+ ``depth_jump_m``) of the nearest depth in a (2r+1)^2 window around it.
-3. *Far from the instance's other lifts*, judged in the other views' images (multi-view
+3. *Grazing*: on a surface seen nearly edge-on one pixel spans a long stretch of surface, so a
+   pixel of the mask band lifts far from the curve. A pixel is kept only if its depth changes by
+   at most ``max_slope`` footprints per pixel step (63 deg from frontal at the default 2),
+   measured on its own side of any edge (the smaller of the forward and backward differences).
+   Grazing lifts are used only for an instance too sparsely seen to be fitted without them.
+4. *Far from the instance's other lifts*, judged in the other views' images (multi-view
    consistency): each lift is projected into every other view that has pixels of the same
    instance; where the depth test says it is visible there (``raster.masks.VisibilityTest``,
    ``visibility_tolerance_px``), it votes *for* if it lands within ``consistency_px`` pixels of the
@@ -76,8 +81,26 @@ class Lifted:
     stats: dict[str, int]
 
 
+def _slope(depth: np.ndarray, valid: np.ndarray, y: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Depth change per pixel step (N,) at pixels (y, x), metres: in each image direction the
+    smaller of the forward and backward difference over valid neighbours (so that a pixel beside
+    an edge is judged on its own face), combined as a gradient norm."""
+    H, W = depth.shape
+    d = np.where(valid, depth, np.nan)
+    z = d[y, x]
+    g = []
+    for dy, dx in ((0, 1), (1, 0)):
+        fwd = np.abs(d[np.clip(y + dy, 0, H - 1), np.clip(x + dx, 0, W - 1)] - z)
+        bwd = np.abs(z - d[np.clip(y - dy, 0, H - 1), np.clip(x - dx, 0, W - 1)])
+        with np.errstate(invalid="ignore"):
+            gi = np.fmin(fwd, bwd)
+        g.append(np.nan_to_num(gi, nan=0.0))
+    return np.hypot(*g)
+
+
 def _lift_view(view: ViewInput, s: FitSettings):
-    """(points (N, 3), ids (N,), footprint z/f (N,)) of one view's kept pixels, and the counts."""
+    """(points (N, 3), ids (N,), footprint z/f (N,), grazing flags (N,)) of one view's pixels that
+    are on a surface and not behind an edge, and the counts of the others."""
     depth = np.asarray(view.depth, dtype=np.float64)
     H, W = depth.shape
     yx = np.asarray(view.yx).astype(np.int64).reshape(-1, 2)
@@ -94,12 +117,16 @@ def _lift_view(view: ViewInput, s: FitSettings):
     z = depth[y, x]
     on = valid[y, x]
     front = on & (z <= near[y, x] + s.depth_jump_m + s.depth_jump_px * z / f)
+    grazing = _slope(depth, valid, y[front], x[front]) > s.max_slope * z[front] / f
     pts = pixels_to_world(np.stack([x, y], axis=1)[front], z[front], K, view.camera.w2c)
     counts = {"pixels": len(yx), "off_surface": int((~on).sum()), "behind_edge": int((on & ~front).sum())}
-    return pts, ids[front], z[front] / f, counts
+    return pts, ids[front], z[front] / f, grazing, counts
 
 
 def _voxel_means(p: np.ndarray, size: float) -> np.ndarray:
+    """Means (M, 3) of the points (N, 3) in each occupied cube of side ``size``."""
+    if not len(p):
+        return np.zeros((0, 3))
     keys = np.floor(p / size).astype(np.int64)
     _, inv = np.unique(keys, axis=0, return_inverse=True)
     inv = inv.reshape(-1)
@@ -113,13 +140,14 @@ def lift_views(views: list[ViewInput], settings: FitSettings = FitSettings()) ->
     from ..raster.masks import VisibilityTest
 
     s = settings
-    stats = {"pixels": 0, "off_surface": 0, "behind_edge": 0, "inconsistent": 0, "view_dropped": 0}
+    stats = {"pixels": 0, "off_surface": 0, "behind_edge": 0, "grazing": 0, "inconsistent": 0,
+             "view_dropped": 0}
     lifted, footprints = [], []
     for v in views:
-        pts, ids, fp, counts = _lift_view(v, s)
+        pts, ids, fp, graze, counts = _lift_view(v, s)
         for k, n in counts.items():
             stats[k] += n
-        lifted.append((pts, ids))
+        lifted.append((pts, ids, graze))
         footprints.append(fp)
     fp = np.concatenate(footprints) if footprints else np.zeros(0)
     if len(fp) == 0:
@@ -140,10 +168,10 @@ def lift_views(views: list[ViewInput], settings: FitSettings = FitSettings()) ->
     instances: dict[int, Instance] = {}
     for cid in sorted(set().union(*[set(p) for p in pixels])):
         trees = {wi: cKDTree(px[cid]) for wi, px in enumerate(pixels) if cid in px}
-        kept, pts_out, views_out = set(), [], []
+        kept, pts_out, views_out, graze_out = set(), [], [], []
         lifted_views = set()
-        for vi, (pts, ids) in enumerate(lifted):
-            p = pts[ids == cid]
+        for vi, (pts, ids, graze) in enumerate(lifted):
+            p, g = pts[ids == cid], graze[ids == cid]
             if not len(p):
                 continue
             lifted_views.add(vi)
@@ -164,12 +192,17 @@ def lift_views(views: list[ViewInput], settings: FitSettings = FitSettings()) ->
             kept.add(vi)
             pts_out.append(p[ok])
             views_out.append(np.full(int(ok.sum()), vi))
+            graze_out.append(g[ok])
         # 2D targets: the views kept above, and views where no pixel could be lifted at all.
         targets = {wi: px[cid] for wi, px in enumerate(pixels)
                    if cid in px and (wi in kept or wi not in lifted_views)}
         pts = np.concatenate(pts_out) if pts_out else np.zeros((0, 3))
-        instances[cid] = Instance(id=cid, points=pts,
-                                  point_views=np.concatenate(views_out) if views_out else np.zeros(0, np.int64),
-                                  voxels=_voxel_means(pts, s.voxel_px * unit) if len(pts) else pts,
-                                  pixels=targets)
+        pv = np.concatenate(views_out) if views_out else np.zeros(0, np.int64)
+        graze = np.concatenate(graze_out) if graze_out else np.zeros(0, bool)
+        # Grazing lifts only when the instance has too few others to be fitted at all.
+        if len(_voxel_means(pts[~graze], s.voxel_px * unit)) >= s.min_points:
+            stats["grazing"] += int(graze.sum())
+            pts, pv = pts[~graze], pv[~graze]
+        instances[cid] = Instance(id=cid, points=pts, point_views=pv,
+                                  voxels=_voxel_means(pts, s.voxel_px * unit), pixels=targets)
     return Lifted(instances=instances, unit=unit, stats=stats)

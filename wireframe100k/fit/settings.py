@@ -18,6 +18,7 @@ class FitSettings:
     depth_window_px: int = 1            # radius (pixels) of the nearest-surface window
     depth_jump_px: float = 3.0          # a lift deeper than the window's nearest surface by more
     depth_jump_m: float = 2e-3          # than this many footprints + metres is behind an edge
+    max_slope: float = 2.0              # footprints of depth change per pixel: steeper is grazing
     consistency_px: float = 3.0         # pixels: a lift projected this near the instance in another view agrees
     min_view_keep: float = 0.5          # a view keeping fewer of an instance's lifts is dropped for it
     voxel_px: float = 1.0               # lifts are averaged on a voxel grid of this size
