@@ -52,7 +52,7 @@ def _settings(args):
         try:
             kw[key] = (value.lower() in ("1", "true", "yes")) if kind is bool else kind(value)
         except ValueError:
-            raise WireframeError(f"--set {item!r}: {key} must be a {kind.__name__}", stage="fit") from None
+            raise WireframeError(f"--set {item!r}: {key} expects {kind.__name__}, got {value!r}", stage="fit") from None
     if args.iterations is not None:
         kw["iterations"] = args.iterations
     return FitSettings(**kw)
