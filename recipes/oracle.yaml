@@ -1,0 +1,18 @@
+# Label-quality checks at a resolution where millimetres mean something (tests and `make oracle`):
+# procedural parts, 12 views at 256x256, ground-truth masks fitted back to curves and scored.
+name: oracle
+seed: 3
+source:
+  kind: procedural
+  count: 3
+  first_seed: 200
+views:
+  count: 12
+  width: 256
+  height: 256
+render:
+  samples: 2
+  adaptive_threshold: 0.0
+  max_bounces: 1
+shards:
+  models_per_shard: 3
