@@ -344,3 +344,12 @@ def test_bad_depth_and_ids_raise_mask_error():
         curve_masks([Line(id=70000, p0=line.p0, p1=line.p1)], cam, np.zeros((200, 240), np.float32), CFG)
     with pytest.raises(MaskError, match=r"\[masks\] v007.depth.exr: depth map"):
         curve_masks([line], cam, np.zeros((10, 10), np.float32), CFG, where="v007.depth.exr")
+
+
+def test_no_curves_or_none_selected():
+    cam = _flat_camera(64, 48, 50.0)
+    depth = np.zeros((48, 64), np.float32)
+    soft = Line(id=1, p0=_at(cam, 5, 5), p1=_at(cam, 40, 30), sharp=False)
+    for curves in ([], [soft]):
+        vm = curve_masks(curves, cam, depth, CFG)
+        assert vm.yx.shape == (0, 2) and len(vm.ids) == 0 and vm.visible == {} and vm.visible_fraction == {}

@@ -204,3 +204,15 @@ def test_qa_and_show_commands(models, tmp_path, capsys):
     for cid in (2, 100):
         r, g, b = curve_color(cid)
         assert r * 65536 + g * 256 + b in packed
+
+
+def test_qa_of_a_view_without_curve_pixels():
+    from wireframe100k.curves import Line
+    from wireframe100k.raster import prepare_curves
+
+    cam = scenes.camera([0, -2, 1], [0, 0, 0], 64, 64)
+    depth = np.zeros((64, 64), np.float32)
+    for curves in ([], [Line(id=1, p0=[0, 0, 0], p1=[0.1, 0, 0], sharp=False)]):
+        q = qa.qa_view(prepare_curves(curves), cam, depth, np.zeros((0, 2), np.uint16), np.zeros(0, np.uint16), CFG)
+        assert q["pixels"] == 0 and q["discontinuity_share"] == 1.0 and q["undrawn_share"] == 0.0
+        assert q["reprojection_median_px"] is None

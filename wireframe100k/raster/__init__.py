@@ -7,8 +7,7 @@
 """
 
 from .files import write_model_masks
-from .masks import PreparedCurves, ViewMasks, curve_masks, prepare_curves, select_curves
+from .masks import PreparedCurves, ViewMasks, curve_masks, prepare_curves
 from .zbuffer import rasterize
 
-__all__ = ["write_model_masks", "PreparedCurves", "ViewMasks", "curve_masks", "prepare_curves",
-           "select_curves", "rasterize"]
+__all__ = ["write_model_masks", "PreparedCurves", "ViewMasks", "curve_masks", "prepare_curves", "rasterize"]

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Iterable, Sequence
+from typing import Iterable
 
 import numpy as np
 
@@ -40,7 +40,8 @@ from ..recipe import MaskConfig
 
 # Camera-plane clip for curve samples, metres (as the z-buffer's default near plane).
 NEAR = 1e-3
-# Largest projected distance between consecutive samples, pixels (the brief asks for < 0.5).
+# Largest projected distance between consecutive samples, pixels: under 0.5, so the union of
+# sample discs is the band around the curve to (0.225 px)^2 / width.
 _SAMPLE_PX = 0.45
 # Dense polyline per parametric piece (a full ellipse, or one Bezier segment): chord sagitta of a
 # circle is r (1 - cos(pi / 1024)) = 4.7e-6 r, far below a pixel for any object in the frame.
@@ -75,17 +76,6 @@ class ViewMasks:
         from ..layout import instance_masks
 
         return instance_masks(self.yx, self.ids, self.height, self.width)
-
-
-def select_curves(curves: Iterable[Curve], which: str) -> list[Curve]:
-    """The curves that become instances: ``sharp`` (default), ``non_seam`` or ``all``."""
-    if which == "sharp":
-        return [c for c in curves if c.sharp]
-    if which == "non_seam":
-        return [c for c in curves if not c.seam]
-    if which == "all":
-        return list(curves)
-    raise MaskError(f"masks.curves must be 'sharp', 'non_seam' or 'all', got {which!r}")
 
 
 class PreparedCurves:
@@ -158,7 +148,9 @@ class PreparedCurves:
         included), the position in ``index`` of each point's curve (N,), and the arc length each
         point stands for (N,) metres (summing to the curve's length).
         """
-        index = np.asarray(index)
+        index = np.asarray(index, dtype=np.int64)
+        if len(index) == 0:
+            return np.zeros((0, 3)), np.zeros(0, np.int64), np.zeros(0)
         sp = np.asarray(spacing, dtype=np.float64).reshape(len(index), -1)
         K = sp.shape[1]
         L = self.lengths[index]
