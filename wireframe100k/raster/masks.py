@@ -61,7 +61,7 @@ class ViewMasks:
     ``yx`` (N, 2) uint16 pixel rows/columns and ``ids`` (N,) uint16 curve ids, sorted by (id, y, x),
     a pixel shared by k curves appearing k times; ``visible`` {curve id: pixel count} for the curves
     kept in the view (count >= ``min_visible_px``); ``visible_fraction`` {curve id: visible share of
-    its in-frustum samples} for every selected curve (0.0 when no sample is in the frustum).
+    its length in the frustum} for every selected curve (0.0 when none of it is in the frustum).
     """
 
     yx: np.ndarray
@@ -93,11 +93,10 @@ class PreparedCurves:
                             f"got {int(ids.min())}..{int(ids.max())}")
         if len(np.unique(ids)) != len(ids):
             raise MaskError("duplicate curve ids")
-        self.curves = curves
         self.ids = ids
         self.sharp = np.array([c.sharp for c in curves], dtype=bool)
         self.seam = np.array([c.seam for c in curves], dtype=bool)
-        pts, arcs, starts = [], [], [0]
+        pts, arcs = [], []
         for c in curves:
             t0, t1 = c.domain()
             if c.type == "line":
@@ -108,7 +107,6 @@ class PreparedCurves:
             p = c.points(np.linspace(t0, t1, n))
             pts.append(p)
             arcs.append(np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p, axis=0), axis=1))]))
-            starts.append(starts[-1] + n)
         self.lengths = np.array([a[-1] for a in arcs]) if arcs else np.zeros(0)
         # One global, strictly increasing arc coordinate: curve k occupies [offset_k, offset_k + L_k]
         # with a gap of 1 between curves, so one np.interp call resamples every curve at once.
@@ -301,13 +299,15 @@ def curve_masks(curves, camera: Camera, depth, cfg: MaskConfig | None = None,
     ids = prepared.ids[sel]
     if len(sel) == 0:
         return ViewMasks(np.zeros((0, 2), np.uint16), np.zeros(0, np.uint16), {}, {}, W, H)
-    pts, owner, _ = prepared.sample(sel, test.sample_spacing(prepared, sel))
+    pts, owner, weight = prepared.sample(sel, test.sample_spacing(prepared, sel))
     uv, z, inside = test.project(pts)
     vis = test.visible(uv, z, inside)
-    n_in = np.bincount(owner, weights=inside, minlength=len(sel))
-    n_vis = np.bincount(owner, weights=vis, minlength=len(sel))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        frac = np.where(n_in > 0, n_vis / np.maximum(n_in, 1), 0.0)
+    # visible share of the in-frustum length (pieces differ in spacing: weigh samples by the
+    # length they stand for; a zero-length curve, all weights 0, by its one sample)
+    weight = np.where(prepared.lengths[sel][owner] > 0, weight, 1.0)
+    l_in = np.bincount(owner, weights=weight * inside, minlength=len(sel))
+    l_vis = np.bincount(owner, weights=weight * vis, minlength=len(sel))
+    frac = np.where(l_in > 0, l_vis / np.where(l_in > 0, l_in, 1.0), 0.0)
 
     keys = _stamp(uv[vis], owner[vis], cfg.width_px / 2.0, W, H)
     k = keys // (H * W)
