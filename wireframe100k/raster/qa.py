@@ -207,7 +207,7 @@ def _median(values) -> float | None:
 
 
 def _model_views(source):
-    """(model_id, curves document, iterator of (index, camera, depth, yx, ids, visible))."""
+    """(model_id, curves document, iterator of (index, camera, depth, yx, ids))."""
     if isinstance(source, (str, Path)):
         from .files import load_curves, load_view
 
@@ -216,31 +216,29 @@ def _model_views(source):
 
         def views():
             for i in layout.view_indices(d):
-                meta, camera, depth = load_view(d, i)
+                _, camera, depth = load_view(d, i)
                 npz = d / layout.view_name(i, "curves.npz")
                 try:
                     yx, ids = layout.read_curve_pixels(npz)
                 except layout.LayoutError as e:
                     raise MaskError(str(e).removeprefix(f"{npz}: "), path=npz) from None
-                visible = {int(k): int(v) for k, v in meta.get("visible", {}).items()}
-                yield i, camera, depth, yx, ids, visible
+                yield i, camera, depth, yx, ids
         return doc.model_id, doc, views()
     # a decoded model (``wireframe100k.data.ModelData``)
-    return source.model_id, source.curves, ((v.index, v.camera, v.depth, v.yx, v.ids, v.visible)
-                                            for v in source.views)
+    return source.model_id, source.curves, ((v.index, v.camera, v.depth, v.yx, v.ids) for v in source.views)
 
 
 def qa_model(source, cfg: MaskConfig | None = None) -> dict:
     """QA figures of one model: a model folder (path) or a decoded ``ModelData``. JSON-able:
     ``model_id``, ``views``, ``pixels``, ``discontinuity_share`` (pixel-weighted), ``undrawn_share``
-    (length-weighted), ``reprojection_median_px`` and ``_rel`` (medians of the views'), ``single_view_curves``
-    (ids seen in exactly one view), ``curves_seen``, ``per_view`` (``qa_view`` figures + ``index``),
-    ``worst_views`` (lowest discontinuity share first)."""
+    (length-weighted), ``reprojection_median_px`` and ``_rel`` (medians of the views'),
+    ``single_view_curves`` (ids seen in exactly one view), ``curves_seen``, ``per_view`` (``qa_view``
+    figures + ``index``), ``worst_views`` (lowest discontinuity share first)."""
     cfg = MaskConfig() if cfg is None else cfg
     model_id, doc, views = _model_views(source)
     prepared = prepare_curves(doc)
     per_view, seen = [], {}
-    for i, camera, depth, yx, ids, visible in views:
+    for i, camera, depth, yx, ids in views:
         q = qa_view(prepared, camera, depth, yx, ids, cfg, where=f"{model_id} view {i}")
         per_view.append({"index": int(i), **q})
         for cid in np.unique(ids):
