@@ -6,6 +6,8 @@ source:
   kind: procedural
   count: 3
   first_seed: 200
+cameras:
+  distance: [1.5, 2.5]   # the object spans 150-250 px, so one pixel is 0.4-0.7 % of its size
 views:
   count: 12
   width: 256
@@ -14,5 +16,7 @@ render:
   samples: 2
   adaptive_threshold: 0.0
   max_bounces: 1
+masks:
+  width_px: 1.5          # the narrowest width whose masks never break (docs/masks.md)
 shards:
   models_per_shard: 3
