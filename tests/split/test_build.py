@@ -143,3 +143,24 @@ def test_slurm_executor_through_submitit_local(smoke_split, tmp_path):
         "--threads", "1", "--no-progress")
     assert member_hashes(out, DETERMINISTIC) == member_hashes(smoke_split, DETERMINISTIC)
     assert (out / "_slurm").is_dir()
+
+
+def test_render_command_writes_the_whole_model_layout(tmp_path):
+    out = tmp_path / "model"
+    p = cli("render", "procedural:5", "--out", out, "--recipe", SMOKE, "--views", "3",
+            "--resolution", "48", "40", "--samples", "1")
+    assert "proc-000005: 3 views" in p.stdout
+    names = sorted(x.name for x in out.iterdir())
+    expected = ["curves.json", "mesh.ply", "scene.json"] + [
+        f"v{i:03d}.{s}" for i in range(3) for s in ("curves.npz", "depth.exr", "fg.png", "rgb.png", "view.json")]
+    assert names == sorted(expected)
+    view = json.loads((out / "v001.view.json").read_text())
+    assert (view["width"], view["height"]) == (48, 40) and sum(view["visible"].values()) > 0
+    assert not list(tmp_path.glob(".*tmp*"))
+
+
+def test_render_command_bad_output_folder(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("a file where a folder should be")
+    p = cli("render", "procedural:5", "--out", blocker / "model", "--recipe", SMOKE, check=False)
+    assert p.returncode == 2 and "error: [build]" in p.stderr and "Traceback" not in p.stderr
