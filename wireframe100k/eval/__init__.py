@@ -13,8 +13,9 @@ from .align import Similarity, align_similarity, umeyama
 from .evaluate import EvalSettings, evaluate, format_table, mean_row
 from .metrics import DEFAULT_THRESHOLDS_MM, MM, nearest_distances, point_metrics
 from .sampling import eval_frame, sample, select_curves, to_frame
-from .sources import load_curve_sets
+from .sources import load_curve_sets, load_visibility, visible_curve_ids
 
 __all__ = ["Similarity", "align_similarity", "umeyama", "EvalSettings", "evaluate", "format_table",
            "mean_row", "DEFAULT_THRESHOLDS_MM", "MM", "nearest_distances", "point_metrics",
-           "eval_frame", "sample", "select_curves", "to_frame", "load_curve_sets"]
+           "eval_frame", "sample", "select_curves", "to_frame", "load_curve_sets", "load_visibility",
+           "visible_curve_ids"]

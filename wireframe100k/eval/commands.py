@@ -23,6 +23,9 @@ def register(sub) -> None:
     p.add_argument("--spacing-mm", type=float, default=1.0, help="sample spacing, mm of the eval frame")
     p.add_argument("--thresholds-mm", type=lambda s: tuple(float(x) for x in s.split(",")),
                    default=(5.0, 10.0, 20.0, 30.0), help="comma-separated, default 5,10,20,30")
+    p.add_argument("--min-visible-px", type=int, default=0,
+                   help="leave out GT curves with fewer mask pixels than this over all views (GT must "
+                        "be a build; e.g. 1: only curves some view sees)")
     p.add_argument("--missing-as-empty", action="store_true",
                    help="score GT models without a prediction as empty predictions (default: skip, listed)")
     p.add_argument("--json", dest="json_out", help="write every number to this JSON file")
@@ -57,7 +60,13 @@ def cmd_eval(args) -> int:
         pairs = [(preds.get(m) or CurvesDocument(model_id=m, curves=[]), gts[m]) for m in sorted(ids)]
     if not pairs:
         raise WireframeError(f"no model of {args.pred} is in {args.gt}", stage="eval")
-    rows = [evaluate(p, g, settings) for p, g in pairs]
+    seen = None
+    if args.min_visible_px > 0:
+        from .sources import load_visibility
+
+        seen = {m: {c for c, n in vis.items() if n >= args.min_visible_px}
+                for m, vis in load_visibility(args.gt).items()}
+    rows = [evaluate(p, g, settings, None if seen is None else seen.get(g.model_id, set())) for p, g in pairs]
     mean = mean_row(rows)
     print(format_table(rows, mean if len(rows) > 1 else None))
     if missing:

@@ -38,14 +38,24 @@ class EvalSettings:
         return d
 
 
-def evaluate(pred: CurvesDocument, gt: CurvesDocument, settings: EvalSettings = EvalSettings()) -> dict:
+def evaluate(pred: CurvesDocument, gt: CurvesDocument, settings: EvalSettings = EvalSettings(),
+             gt_ids=None) -> dict:
     """Metrics of ``pred`` against ``gt`` (both world frame, or ``pred`` in any frame with
-    ``align="umeyama"``). Returns a JSON-able dict: ``model_id``, ``n_curves_pred``,
-    ``n_curves_gt``, ``n_curves_rel_error`` = |pred - gt| / gt, ``n_points_pred`` / ``_gt``, the
-    metrics (``accuracy_mm``, ``completeness_mm``, ``chamfer_mm``, ``precision``, ``recall``,
-    ``fscore``) and ``alignment`` (the similarity applied in the evaluation frame, or None)."""
+    ``align="umeyama"``). ``gt_ids``: if given, only these GT curves count (e.g. those seen in
+    some view, ``visible_curve_ids``); the evaluation frame still comes from all GT curves.
+    Returns a JSON-able dict: ``model_id``, ``n_curves_pred``, ``n_curves_gt``,
+    ``n_curves_rel_error`` = |pred - gt| / gt, ``n_curves_gt_left_out`` (by ``gt_ids``),
+    ``n_points_pred`` / ``_gt``, the metrics (``accuracy_mm``, ``completeness_mm``,
+    ``chamfer_mm``, ``precision``, ``recall``, ``fscore``) and ``alignment`` (the similarity
+    applied in the evaluation frame, or None)."""
     s, t = eval_frame(gt)
-    gt_pts = sample(to_frame(select_curves(gt, settings.curves), s, t), settings.spacing)
+    gt_sel = select_curves(gt, settings.curves)
+    n_left_out = 0
+    if gt_ids is not None:
+        keep = {int(i) for i in gt_ids}
+        n_left_out = sum(c.id not in keep for c in gt_sel)
+        gt_sel = [c for c in gt_sel if c.id in keep]
+    gt_pts = sample(to_frame(gt_sel, s, t), settings.spacing)
     pred_sel = select_curves(pred, settings.curves)
     pred_curves = to_frame(pred_sel, s, t)
     alignment = None
@@ -56,17 +66,18 @@ def evaluate(pred: CurvesDocument, gt: CurvesDocument, settings: EvalSettings = 
     elif settings.align not in ("none", "umeyama"):
         raise ValueError(f"align must be 'none' or 'umeyama', got {settings.align!r}")
     pred_pts = sample(pred_curves, settings.spacing)
-    n_gt = len(select_curves(gt, settings.curves))
+    n_gt = len(gt_sel)
     out = {"model_id": gt.model_id, "n_curves_pred": len(pred_sel), "n_curves_gt": n_gt,
            "n_curves_rel_error": abs(len(pred_sel) - n_gt) / n_gt if n_gt else None,
+           "n_curves_gt_left_out": n_left_out,
            "n_points_pred": int(len(pred_pts)), "n_points_gt": int(len(gt_pts))}
     out.update(point_metrics(pred_pts, gt_pts, settings.thresholds_mm))
     out["alignment"] = alignment
     return out
 
 
-_SCALARS = ("n_curves_pred", "n_curves_gt", "n_curves_rel_error", "accuracy_mm", "completeness_mm",
-            "chamfer_mm")
+_SCALARS = ("n_curves_pred", "n_curves_gt", "n_curves_rel_error", "n_curves_gt_left_out", "accuracy_mm",
+            "completeness_mm", "chamfer_mm")
 _PER_THRESHOLD = ("precision", "recall", "fscore")
 
 
@@ -75,7 +86,7 @@ def mean_row(rows: list[dict]) -> dict:
     over the others, and ``n_models_defined`` says over how many."""
     out: dict = {"model_id": "mean", "n_models": len(rows), "n_models_defined": {}}
     for k in _SCALARS:
-        vals = [r[k] for r in rows if r.get(k) is not None]
+        vals = [r[k] for r in rows if r.get(k) is not None]  # (rows of older results may lack a key)
         out[k] = float(np.mean(vals)) if vals else None
         out["n_models_defined"][k] = len(vals)
     for k in _PER_THRESHOLD:

@@ -63,6 +63,40 @@ def _from_folder(path: Path) -> dict[str, CurvesDocument]:
     return out
 
 
+def _totals(visible_dicts) -> dict[int, int]:
+    """Sum of {curve id: pixel count} dicts."""
+    total: dict[int, int] = {}
+    for d in visible_dicts:
+        for cid, n in d.items():
+            total[int(cid)] = total.get(int(cid), 0) + int(n)
+    return total
+
+
+def visible_curve_ids(views, min_px: int = 1) -> set[int]:
+    """Ids of the curves with at least ``min_px`` mask pixels over ``views`` (``data.ViewData``s:
+    anything with a ``visible`` {curve id: pixel count} dict)."""
+    return {cid for cid, n in _totals(v.visible for v in views).items() if n >= min_px}
+
+
+def load_visibility(path) -> dict[str, dict[int, int]]:
+    """{model id: {curve id: mask pixels over all views}} of a build (the ``visible`` of every
+    ``vNNN.view.json``). Model folders are read file by file; shards and splits are decoded in
+    full with ``wireframe100k.data`` (slower: every image of every view)."""
+    from .. import layout
+
+    path = Path(path)
+    if path.is_dir() and not (path / "manifest.json").is_file():
+        folders = [path] if (path / layout.CURVES_FILE).is_file() else sorted(
+            p for p in path.iterdir() if p.is_dir() and (p / layout.CURVES_FILE).is_file())
+        if folders:
+            return {_load_doc(d / layout.CURVES_FILE).model_id: _totals(
+                layout.read_json(d / layout.view_name(i, "view.json")).get("visible", {})
+                for i in layout.view_indices(d)) for d in folders}
+    from ..data import iter_models
+
+    return {m.model_id: _totals(v.visible for v in m.views) for m in iter_models(path)}
+
+
 def load_curve_sets(path) -> dict[str, CurvesDocument]:
     """{model id: document} from a file, a folder or a build (see the module docstring)."""
     path = Path(path)

@@ -19,7 +19,8 @@ For one view with depth (H, W) camera z (0 = no hit), camera K / w2c and instanc
    instance; where the depth test says it is visible there (``raster.masks.VisibilityTest``,
    ``visibility_tolerance_px``), it votes *for* if it lands within ``consistency_px`` pixels of the
    instance's pixels and *against* otherwise; hidden there, it abstains. A lift is kept when the
-   votes for are at least those against. Testing in the images rather than by 3D distance to the
+   votes for outnumber those against, or when there is none against (a stretch of curve that no
+   other view sees cannot be checked, so it is trusted). Testing in the images rather than by 3D distance to the
    other views' lifts also rejects lifts that several views agree on wrongly: a curve on a face
    seen edge-on by two cameras in the face's plane lifts, in both, onto the same wrong edge.
    A view whose share of kept lifts of an instance is below ``min_view_keep`` is dropped for that
@@ -175,7 +176,8 @@ def lift_views(views: list[ViewInput], settings: FitSettings = FitSettings()) ->
             if not len(p):
                 continue
             lifted_views.add(vi)
-            votes = np.zeros(len(p), dtype=np.int64)   # for - against
+            votes_for = np.zeros(len(p), dtype=np.int64)
+            votes_against = np.zeros(len(p), dtype=np.int64)
             for wi, tree in trees.items():
                 if wi == vi:
                     continue
@@ -183,8 +185,9 @@ def lift_views(views: list[ViewInput], settings: FitSettings = FitSettings()) ->
                 seen = tests[wi].visible(uv, z, inside)
                 if seen.any():
                     near = tree.query(uv[seen], distance_upper_bound=s.consistency_px)[0] <= s.consistency_px
-                    votes[seen] += np.where(near, 1, -1)
-            ok = votes >= 0
+                    votes_for[seen] += near
+                    votes_against[seen] += ~near
+            ok = (votes_for > votes_against) | (votes_against == 0)
             stats["inconsistent"] += int((~ok).sum())
             if ok.mean() < s.min_view_keep:
                 stats["view_dropped"] += 1

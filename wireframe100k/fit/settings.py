@@ -26,9 +26,9 @@ class FitSettings:
     # --- initialisation (fit.init) ----------------------------------------------------------
     ransac_iterations: int = 200
     inlier_px: float = 2.0              # RANSAC inlier distance
-    max_bezier_segments: int = 4
+    max_bezier_segments: int = 8
     closed_gap_deg: float = 30.0        # an ellipse whose points leave no larger gap is closed
-    type_noise_px: float = 1.5          # noise floor of the type selection (BIC with a floored MSE)
+    type_noise_px: float = 1.0          # noise floor of the type selection (BIC with a floored MSE)
     circle_tolerance: float = 0.03      # an ellipse with (a - b) / a below this becomes a circle
     # --- joint refinement (fit.refine) ------------------------------------------------------
     iterations: int = 300
@@ -38,15 +38,15 @@ class FitSettings:
     max_points_per_curve: int = 512    # 3D targets per curve (voxel points, evenly subsampled)
     max_pixels_per_view: int = 128      # 2D targets per curve and view (evenly subsampled)
     robust_px: float = 2.0              # pseudo-Huber scale of every distance term
-    w_points: float = 1.0               # 3D: lifted points -> curve
-    w_cover: float = 1.0                # 3D: curve -> lifted points
+    w_points: float = 0.05              # 3D: lifted points -> curve
+    w_cover: float = 0.05                # 3D: curve -> lifted points
     w_mask: float = 1.0                 # 2D: mask pixels -> projected curve
-    w_mask_cover: float = 0.5           # 2D: visible projected curve -> mask pixels
+    w_mask_cover: float = 1.0           # 2D: visible projected curve -> mask pixels
     assign_every: int = 4               # iterations between nearest-neighbour assignments (no grad)
     visibility_every: int = 10          # iterations between visibility updates of curve samples
     visibility_tolerance_px: float = 3.0  # a curve vertex this many footprints behind the surface is visible
     w_snap: float = 1.0                 # endpoint snapping
-    snap_px: float = 5.0                # endpoints of different curves closer than this snap
+    snap_px: float = 2.0                # endpoints of different curves closer than this snap
     w_manhattan: float = 0.5            # conditional Manhattan term
     manhattan_deg: float = 5.0          # directions within this of parallel / orthogonal
     manhattan_world_axes: bool = True   # the world axes take part as fixed directions
