@@ -10,7 +10,7 @@ from scipy.spatial.transform import Rotation
 
 from wireframe100k.cli import main
 from wireframe100k.curves import CurvesDocument, Line
-from wireframe100k.eval import (EvalSettings, align_similarity, eval_frame, evaluate, point_metrics,
+from wireframe100k.eval import (EvalSettings, eval_frame, evaluate, point_metrics,
                                 sample, select_curves, umeyama)
 
 

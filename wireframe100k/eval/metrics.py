@@ -4,7 +4,7 @@ Given prediction samples P and ground-truth samples G (both (N, 3), evaluation f
 
 - accuracy = mean over p in P of min_g |p - g| (how far the prediction is from the truth);
 - completeness = mean over g in G of min_p |g - p| (how much of the truth is covered);
-- chamfer = (accuracy + completeness) / 2;
+- chamfer = accuracy + completeness (the sum, as EMAP's and CurveGaussian's scripts report it);
 - precision@tau = fraction of P within tau of G (distance < tau), recall@tau = fraction of G within
   tau of P, F@tau = 2 P R / (P + R) (0 when both are 0).
 
@@ -48,7 +48,7 @@ def point_metrics(pred: np.ndarray, gt: np.ndarray, thresholds_mm=DEFAULT_THRESH
     acc = float(d_pred.mean()) / MM if len(pred) and len(gt) else None
     comp = float(d_gt.mean()) / MM if len(pred) and len(gt) else None
     out = {"accuracy_mm": acc, "completeness_mm": comp,
-           "chamfer_mm": None if acc is None else (acc + comp) / 2,
+           "chamfer_mm": None if acc is None else acc + comp,
            "precision": {}, "recall": {}, "fscore": {}}
     for tau_mm in thresholds_mm:
         tau = tau_mm * MM

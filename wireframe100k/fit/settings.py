@@ -3,7 +3,9 @@
 Distances marked ``_px`` are in *pixel footprints*: the world size of one pixel at the object, i.e.
 the median over all lifted points of z / f (camera depth over focal length, metres). Expressing the
 thresholds this way makes them independent of resolution, focal length and camera distance; at the
-default 512 px, 40 deg field of view and 1.5-3.5 m it is 2-5 mm.
+default 512 px, 40 deg field of view and 1.5-3.5 m it is 2-5 mm. Two are measured in an image and
+are plain pixels: ``depth_window_px`` and ``consistency_px``. The reasons for the defaults, with
+measurements: docs/fit_eval.md.
 """
 
 from __future__ import annotations
@@ -19,7 +21,8 @@ class FitSettings:
     depth_jump_px: float = 3.0          # a lift deeper than the window's nearest surface by more
     depth_jump_m: float = 2e-3          # than this many footprints + metres is behind an edge
     max_slope: float = 2.0              # footprints of depth change per pixel: steeper is grazing
-    consistency_px: float = 3.0         # pixels: a lift projected this near the instance in another view agrees
+    consistency_px: float = 3.0         # image pixels: a lift projected this near the instance's
+                                        # pixels in another view votes for it, farther against
     min_view_keep: float = 0.5          # a view keeping fewer of an instance's lifts is dropped for it
     voxel_px: float = 1.0               # lifts are averaged on a voxel grid of this size
     min_points: int = 12                # instances with fewer voxel points are not fitted
@@ -35,16 +38,16 @@ class FitSettings:
     lr: float = 1e-3                    # Adam, on parameters in metres (and radians for arcs)
     lr_final: float = 1e-4              # cosine decay to this by the last iteration (= lr: constant)
     samples_per_curve: int = 64         # polyline vertices per curve in the losses
-    max_points_per_curve: int = 512    # 3D targets per curve (voxel points, evenly subsampled)
+    max_points_per_curve: int = 512     # 3D targets per curve (voxel points, evenly subsampled)
     max_pixels_per_view: int = 128      # 2D targets per curve and view (evenly subsampled)
     robust_px: float = 2.0              # pseudo-Huber scale of every distance term
-    w_points: float = 0.05              # 3D: lifted points -> curve
-    w_cover: float = 0.05                # 3D: curve -> lifted points
+    w_points: float = 0.05              # 3D: lifted points -> curve (small: lifts are biased, masks not)
+    w_cover: float = 0.05               # 3D: curve -> lifted points
     w_mask: float = 1.0                 # 2D: mask pixels -> projected curve
     w_mask_cover: float = 1.0           # 2D: visible projected curve -> mask pixels
     assign_every: int = 4               # iterations between nearest-neighbour assignments (no grad)
     visibility_every: int = 10          # iterations between visibility updates of curve samples
-    visibility_tolerance_px: float = 3.0  # a curve vertex this many footprints behind the surface is visible
+    visibility_tolerance_px: float = 3.0  # depth slack of the visibility tests (lifting, refinement)
     w_snap: float = 1.0                 # endpoint snapping
     snap_px: float = 2.0                # endpoints of different curves closer than this snap
     w_manhattan: float = 0.5            # conditional Manhattan term
