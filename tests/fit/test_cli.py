@@ -91,3 +91,26 @@ def test_bad_inputs_are_one_line_errors(scene, model_dir, tmp_path, capsys):
     assert main(["fit", str(model_dir), "--out", out, "--masks", str(tmp_path / "pred")]) == 2
     assert "unknown class 'spline'" in capsys.readouterr().err
     assert not (tmp_path / "o.json").exists()
+
+
+@pytest.mark.slow
+def test_eval_against_a_split_and_only_visible_curves(scene, model_dir, tmp_path):
+    """GT as a packed split (shard + manifest), and GT curves restricted to those the masks show."""
+    from wireframe100k.build.shards import write_shard
+
+    split = tmp_path / "split"
+    info = write_shard(str(split), 0, [(scene.model_id, model_dir)])
+    layout.write_json(split / "manifest.json", {"schema": "wireframe100k.manifest/1",
+                                               "shards": [info.to_dict()], "totals": {"models": 1}})
+    out = tmp_path / "fit.json"
+    assert main(["fit", str(split), "--out", str(out), "--iterations", "100"]) == 0
+    total = {}
+    for v in scene.views:
+        for cid, n in v.visible.items():
+            total[cid] = total.get(cid, 0) + n
+    cut = sorted(total.values())[2]  # the two least seen curves fall below it
+    for gt in (split, model_dir):
+        scores = tmp_path / "scores.json"
+        assert main(["eval", str(out), str(gt), "--min-visible-px", str(cut), "--json", str(scores)]) == 0
+        r = json.loads(scores.read_text())["models"][0]
+        assert r["n_curves_gt_left_out"] == 2 and r["n_curves_gt"] == 13
