@@ -76,3 +76,10 @@ def test_robust_to_swapped_ids(scene, clean_fit):
     r = evaluate(res.document, scene.curves)
     assert base - r["fscore"]["10"] <= 0.1
     check_thresholds(r)
+
+
+@pytest.mark.slow
+def test_fit_is_deterministic(scene):
+    settings = TEST_SETTINGS.with_(iterations=20)
+    a, b = fit(scene, "gt", settings).document, fit(scene, "gt", settings).document
+    assert a.dumps() == b.dumps()
