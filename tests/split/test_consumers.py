@@ -100,3 +100,26 @@ def _unpack(split, model_id, out):
             for m in tar.getmembers():
                 if m.name.startswith(model_id + "."):
                     (out / m.name[len(model_id) + 1:]).write_bytes(tar.extractfile(m).read())
+
+
+def test_oracle_fit_gives_back_the_curves(oracle_split):
+    """Ground-truth masks, depth and cameras of a real build, fitted and scored (issue 8).
+
+    The ground truth is every curve that is an instance in some view's mask: a curve that no
+    camera sees cannot be fitted, and counting it would score the cameras, not the labels.
+    """
+    from wireframe100k.eval import evaluate
+    from wireframe100k.eval.sources import visible_curve_ids
+    from wireframe100k.fit import fit_model
+
+    rows = []
+    for model_id in list_model_ids(oracle_split):
+        model = read_model(oracle_split, model_id)
+        pred = fit_model(model, "gt")
+        rows.append(evaluate(pred, model.curves, gt_ids=visible_curve_ids(model.views, 1)))
+    mean = {k: float(np.mean([r[k] for r in rows])) for k in ("accuracy_mm", "completeness_mm")}
+    f10 = float(np.mean([r["fscore"]["10"] for r in rows]))
+    n_err = float(np.mean([r["n_curves_rel_error"] for r in rows]))
+    assert f10 >= 0.95, rows
+    assert mean["accuracy_mm"] < 5 and mean["completeness_mm"] < 5, mean
+    assert n_err <= 0.2, [(r["n_curves_pred"], r["n_curves_gt"]) for r in rows]
