@@ -14,7 +14,6 @@ see in a real build, minus the renderer's anti-aliasing.
 
 from __future__ import annotations
 
-import itertools
 import math
 
 import numpy as np
@@ -22,25 +21,10 @@ import trimesh
 
 from ..cameras import Camera, focal_from_fov, intrinsics, look_at
 from ..curves import BezierChain, CurvesDocument, Ellipse, Line
+from ..raster.scenes import box_curves, box_mesh
 from ..recipe import MaskConfig
 
 PARTS = ("simple", "stepped")
-
-
-def _box_mesh(lo, hi) -> trimesh.Trimesh:
-    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
-    m = trimesh.creation.box(extents=hi - lo)
-    m.apply_translation((lo + hi) / 2)
-    return m
-
-
-def _box_edges(lo, hi, first_id: int) -> list[Line]:
-    corners = {c: np.where(np.array(c) == 1, hi, lo) for c in itertools.product((0, 1), repeat=3)}
-    out = []
-    for a, b in itertools.combinations(sorted(corners), 2):
-        if sum(x != y for x, y in zip(a, b)) == 1:
-            out.append(Line(id=first_id + len(out), p0=corners[a], p1=corners[b]))
-    return out
 
 
 def part(name: str = "simple") -> tuple[CurvesDocument, trimesh.Trimesh]:
@@ -48,8 +32,8 @@ def part(name: str = "simple") -> tuple[CurvesDocument, trimesh.Trimesh]:
     if name not in PARTS:
         raise ValueError(f"part must be one of {PARTS}, got {name!r}")
     lo, hi = np.array([-0.5, -0.3, 0.0]), np.array([0.5, 0.3, 0.4])
-    meshes = [_box_mesh(lo, hi)]
-    curves: list = _box_edges(lo, hi, 0)
+    meshes = [box_mesh(lo, hi)]
+    curves: list = box_curves(lo, hi, 0)
     curves.append(Ellipse(id=20, center=[-0.25, 0.05, 0.4], normal=[0, 0, 1.0], major=[1.0, 0, 0], a=0.15, b=0.15))
     curves.append(Ellipse(id=21, center=[0.5, 0.0, 0.12], normal=[1.0, 0, 0], major=[0, 1.0, 0],
                           a=0.16, b=0.16, t0=0.0, t1=math.pi))
@@ -57,8 +41,8 @@ def part(name: str = "simple") -> tuple[CurvesDocument, trimesh.Trimesh]:
                                                 [-0.05, -0.3, -0.1], [0.25, -0.3, 0.3]]]))
     if name == "stepped":
         lo2, hi2 = np.array([0.05, -0.2, 0.4]), np.array([0.45, 0.2, 0.6])
-        meshes.append(_box_mesh(lo2, hi2))
-        curves += _box_edges(lo2, hi2, 30)
+        meshes.append(box_mesh(lo2, hi2))
+        curves += box_curves(lo2, hi2, 30)
         curves.append(Ellipse(id=50, center=[0.25, 0.0, 0.6], normal=[0, 0, 1.0], major=[1.0, 0, 0], a=0.1, b=0.1))
         curves.append(Ellipse(id=51, center=[-0.5, 0.0, 0.2], normal=[-1.0, 0, 0], major=[0, 1.0, 0], a=0.1, b=0.1))
         curves.append(BezierChain(id=52, segments=[[[0.1, 0.3, 0.05], [0.2, 0.3, 0.35],
