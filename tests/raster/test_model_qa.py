@@ -130,8 +130,8 @@ def test_qa_view_figures_see_shifted_and_missing_labels():
 
     pc = prepare_curves(curves)
     good = qa.qa_view(pc, cam, depth, vm.yx, vm.ids, CFG)
-    # undrawn: only corner stubs under min_visible_px
-    assert good["discontinuity_share"] >= 0.99 and good["undrawn_share"] < 0.01
+    # undrawn: none (corner stubs under min_visible_px are dropped by rule and count in neither figure)
+    assert good["discontinuity_share"] >= 0.99 and good["undrawn_share"] == 0.0
     assert good["reprojection_median_rel"] < 0.01 and good["pixels"] == len(vm.ids)
     shifted = qa.qa_view(pc, cam, depth, np.clip(vm.yx.astype(int) + [0, 7], 0, 255), vm.ids, CFG)
     # (a line shifted along itself still covers itself: not all its length is undrawn)

@@ -31,7 +31,7 @@ from .. import layout
 from ..cameras import Camera, pixels_to_world
 from ..errors import MaskError
 from ..recipe import MaskConfig
-from .masks import PreparedCurves, VisibilityTest, prepare_curves
+from .masks import PreparedCurves, VisibilityTest, _stamp, prepare_curves
 
 _WORST = 5  # views (and models) listed as the worst in reports
 
@@ -152,7 +152,9 @@ def undrawn_length(prepared: PreparedCurves, camera: Camera, depth, yx, ids, cfg
     """(visible sharp-curve length with no pixel of its curve's mask in the 3 x 3 pixels around
     it, visible sharp-curve length), metres, by the same sampling and visibility test as
     ``curve_masks``. (The 3 x 3 block, not the nearest pixel: a band narrower than sqrt(2) px
-    does not always hold the nearest pixel of each point of its curve.)"""
+    does not always hold the nearest pixel of each point of its curve.) Curves that
+    ``curve_masks`` drops from the view by ``min_visible_px`` count in neither figure: leaving
+    them out is the recipe's choice, not a missing label."""
     test = VisibilityTest(camera, depth, cfg, where)
     sel = prepared.subset("sharp")
     if len(sel) == 0:
@@ -161,6 +163,9 @@ def undrawn_length(prepared: PreparedCurves, camera: Camera, depth, yx, ids, cfg
     uv, z, inside = test.project(pts)
     vis = test.visible(uv, z, inside)
     W, H = test.W, test.H
+    counts = np.bincount(_stamp(uv[vis], owner[vis], cfg.width_px / 2.0, W, H) // (H * W),
+                         minlength=len(sel))
+    vis &= (counts >= cfg.min_visible_px)[owner]
     rank = np.searchsorted(prepared.ids[sel], np.asarray(ids).astype(np.int64))
     ok = (rank < len(sel))
     ok[ok] = prepared.ids[sel][rank[ok]] == np.asarray(ids)[ok]
