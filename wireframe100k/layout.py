@@ -13,6 +13,7 @@ from __future__ import annotations
 import io
 import json
 import os
+import tempfile
 import zipfile
 from pathlib import Path
 
@@ -86,8 +87,6 @@ def encode_depth_exr(depth: np.ndarray) -> bytes:
         raise LayoutError(f"depth must be (H, W), got shape {depth.shape}")
     header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
     # OpenEXR's Python API writes to a path only; a private temp file keeps this function pure.
-    import tempfile
-
     with tempfile.TemporaryDirectory() as d:
         p = os.path.join(d, "z.exr")
         with OpenEXR.File(header, {"Z": depth}) as f:

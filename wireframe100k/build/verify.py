@@ -9,6 +9,7 @@ QA over every model.
 
 from __future__ import annotations
 
+import io
 import json
 import tarfile
 import tempfile
@@ -51,8 +52,6 @@ def _check_model(model_id: str, files: dict[str, bytes], where: str, errors: lis
         import trimesh
 
         try:
-            import io
-
             mesh = trimesh.load(io.BytesIO(files[layout.MESH_FILE]), file_type="ply", force="mesh")
             if len(mesh.faces) == 0:
                 err("mesh.ply has no faces")
@@ -109,7 +108,7 @@ def verify_split(url: str, qa: bool = True) -> dict:
     if qa:
         from ..recipe import parse_recipe
 
-        qa_cfg = parse_recipe(manifest["recipe_parsed"]).masks
+        qa_cfg = parse_recipe(manifest["recipe_parsed"], where=f"{url}/manifest.json").masks
     qa_models = []
     for entry in manifest["shards"]:
         path = f"{root}/{entry['name']}"
