@@ -138,7 +138,8 @@ def test_missing_asset_file_at_render_time(worker, box_ply, tmp_path, asset_cach
 
 def test_crashed_child_is_replaced(box_ply, tmp_path):
     bounds = trimesh.load(box_ply).bounds
-    recipe = tiny_recipe(views={"count": 60, "width": 48, "height": 48})
+    # 999 views of 96x96 outlast the 1 s before the kill on any CPU (60 of 48x48 did not, once)
+    recipe = tiny_recipe(views={"count": 999, "width": 96, "height": 96})
     long_scene = sample_scene(recipe, "box", bounds)
     with RenderWorker(recipe.render, threads=1) as w:
         w.render(box_ply, {**long_scene, "cameras": long_scene["cameras"][:1]}, tmp_path / "warm")

@@ -79,7 +79,7 @@ def test_sigkill_part_way_then_resume(tmp_path):
     while not (split / "_shards" / "shard-000000.json").exists():
         assert proc.poll() is None and time.time() < deadline, "build ended before it could be killed"
         time.sleep(0.1)
-    time.sleep(1.0)
+    time.sleep(0.3)  # into shard 1, which takes seconds (a fresh Blender child, two models)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
     assert not (split / "_shards" / "shard-000001.json").exists()
