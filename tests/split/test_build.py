@@ -67,6 +67,12 @@ def test_changed_recipe_is_refused_without_overwrite(smoke_split, tmp_path):
     p = cli("build", changed, "--out", split, "--no-progress", check=False)
     assert p.returncode == 2 and "built from another recipe" in p.stderr and "--overwrite" in p.stderr
     assert "Traceback" not in p.stderr
+    before = member_hashes(split, ["scene.json"])
+    cli("build", changed, "--out", split, "--overwrite", "--no-progress")
+    m = json.loads((split / "manifest.json").read_text())
+    assert m["recipe"] == changed.read_text() and m["complete"] and m["totals"]["models"] == 4
+    after = member_hashes(split, ["scene.json"])
+    assert sorted(after) == sorted(before) and all(after[k] != before[k] for k in after)
 
 
 def test_sigkill_part_way_then_resume(tmp_path):
