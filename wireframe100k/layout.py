@@ -46,7 +46,8 @@ def view_indices(model_dir) -> list[int]:
     return sorted(out)
 
 
-def _atomic_write(path, data: bytes) -> None:
+def atomic_write(path, data: bytes) -> None:
+    """Write ``data`` to a temporary name beside ``path``, then rename it into place."""
     path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     with open(tmp, "wb") as f:
@@ -150,24 +151,24 @@ def encode_json(obj) -> bytes:
 # --- folder-level API -------------------------------------------------------------------------
 
 def write_rgb(path, rgb: np.ndarray) -> None:
-    _atomic_write(path, encode_png(np.asarray(rgb, dtype=np.uint8)))
+    atomic_write(path, encode_png(np.asarray(rgb, dtype=np.uint8)))
 
 
 def write_fg(path, fg: np.ndarray) -> None:
     fg = np.asarray(fg)
-    _atomic_write(path, encode_png(np.where(fg > 0, 255, 0).astype(np.uint8)))
+    atomic_write(path, encode_png(np.where(fg > 0, 255, 0).astype(np.uint8)))
 
 
 def write_depth(path, depth: np.ndarray) -> None:
-    _atomic_write(path, encode_depth_exr(depth))
+    atomic_write(path, encode_depth_exr(depth))
 
 
 def write_curve_pixels(path, yx, ids) -> None:
-    _atomic_write(path, encode_curve_pixels(yx, ids))
+    atomic_write(path, encode_curve_pixels(yx, ids))
 
 
 def write_json(path, obj) -> None:
-    _atomic_write(path, encode_json(obj))
+    atomic_write(path, encode_json(obj))
 
 
 def _read(path) -> bytes:

@@ -27,7 +27,7 @@ from ..errors import BuildError
 from ..layout import encode_json
 from ..recipe import Recipe
 from .shard_job import RECORDS_DIR, ShardJob, read_record, record_is_valid
-from .shards import TMP_MARK, shard_name
+from .shards import TMP_MARK, shard_name, write_atomic
 
 log = logging.getLogger(__name__)
 
@@ -81,13 +81,6 @@ def _versions() -> dict:
 def _read_json(fs, path):
     with fs.open(path, "rb") as f:
         return json.loads(f.read())
-
-
-def _write(fs, path: str, data: bytes) -> None:
-    tmp = f"{path}{TMP_MARK}manifest"
-    with fs.open(tmp, "wb") as f:
-        f.write(data)
-    fs.mv(tmp, path)
 
 
 def _sweep_temporaries(fs, root: str) -> list[str]:
@@ -144,8 +137,8 @@ def write_manifest(fs, root: str, plan: BuildPlan, recipe_text: str, records: di
                    "stage_seconds": stage_totals},
         "complete": len(shards) == len(plan.shards),
     }
-    _write(fs, f"{root}/{MANIFEST}", encode_json(manifest))
-    _write(fs, f"{root}/{FAILURES}", "".join(json.dumps(f) + "\n" for f in failures).encode())
+    write_atomic(fs, f"{root}/{MANIFEST}", encode_json(manifest))
+    write_atomic(fs, f"{root}/{FAILURES}", "".join(json.dumps(f) + "\n" for f in failures).encode())
     return manifest
 
 

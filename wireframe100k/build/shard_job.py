@@ -28,7 +28,7 @@ import fsspec
 from ..layout import encode_json
 from ..recipe import Recipe
 from .pipeline import ModelResult, build_model
-from .shards import model_members, shard_name, tar_bytes, write_shard_bytes
+from .shards import model_members, shard_name, tar_bytes, write_atomic, write_shard_bytes
 
 RECORDS_DIR = "_shards"
 
@@ -51,13 +51,6 @@ class ShardJob:
     @property
     def model_ids(self) -> list[str]:
         return [s.model_id for s in self.specs]
-
-
-def _write_atomic(fs, path: str, data: bytes) -> None:
-    tmp = f"{path}.tmp-{os.getpid()}"
-    with fs.open(tmp, "wb") as f:
-        f.write(data)
-    fs.mv(tmp, path)
 
 
 def _old_members(fs, path: str) -> dict[str, list[tuple[str, bytes]]]:
@@ -129,7 +122,7 @@ def run_shard_job(job: ShardJob, progress=None) -> dict:
         "wall_seconds": time.time() - t_start,
         "host": os.uname().nodename,
     }
-    _write_atomic(fs, f"{root}/{record_name(job.index)}", encode_json(record))
+    write_atomic(fs, f"{root}/{record_name(job.index)}", encode_json(record))
     return record
 
 

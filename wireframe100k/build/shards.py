@@ -66,15 +66,20 @@ def write_shard(out_url: str, index: int, models: Iterable[tuple[str, str | Path
     return write_shard_bytes(out_url, index, data, [model_id for model_id, _ in models])
 
 
+def write_atomic(fs, path: str, data: bytes) -> None:
+    """Write ``data`` on filesystem ``fs`` under a unique temporary name beside ``path``, then
+    move it to ``path``: readers see the whole file or none, and a crash leaves only a ``.tmp-``."""
+    tmp = f"{path}{TMP_MARK}{uuid.uuid4().hex[:8]}"
+    with fs.open(tmp, "wb") as f:
+        f.write(data)
+    fs.mv(tmp, path)
+
+
 def write_shard_bytes(out_url: str, index: int, data: bytes, model_ids) -> ShardInfo:
     """Write ready tar bytes as shard ``index`` under ``out_url``: a temporary name, then rename."""
     name = shard_name(index)
     fs, root = fsspec.core.url_to_fs(out_url)
     fs.makedirs(root, exist_ok=True)
-    final = f"{root.rstrip('/')}/{name}"
-    tmp = f"{final}{TMP_MARK}{uuid.uuid4().hex[:8]}"
-    with fs.open(tmp, "wb") as f:
-        f.write(data)
-    fs.mv(tmp, final)
+    write_atomic(fs, f"{root.rstrip('/')}/{name}", data)
     return ShardInfo(name=name, sha256=hashlib.sha256(data).hexdigest(), bytes=len(data),
                      model_ids=tuple(model_ids))

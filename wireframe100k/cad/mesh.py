@@ -6,22 +6,19 @@ vertex normals (metres, world frame) and int32 indices.
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
 import trimesh
 
 from ..errors import CadError
+from ..layout import atomic_write
 
 
 def write_mesh_ply(mesh: trimesh.Trimesh, path) -> None:
     """Binary little-endian PLY with vertex normals; same mesh, same bytes; written atomically."""
     path = Path(path)
-    data = trimesh.exchange.ply.export_ply(mesh, encoding="binary", vertex_normal=True)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)
+    atomic_write(path, trimesh.exchange.ply.export_ply(mesh, encoding="binary", vertex_normal=True))
 
 
 def read_mesh(path) -> trimesh.Trimesh:

@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-import json
-import os
 import sys
 from pathlib import Path
+
+from ..layout import write_json
 
 
 def register(sub) -> None:
@@ -30,12 +30,6 @@ def register(sub) -> None:
                    help="score GT models without a prediction as empty predictions (default: skip, listed)")
     p.add_argument("--json", dest="json_out", help="write every number to this JSON file")
     p.set_defaults(func=cmd_eval)
-
-
-def _write_json(path: Path, obj) -> None:
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_text(json.dumps(obj, indent=1) + "\n")
-    os.replace(tmp, path)
 
 
 def cmd_eval(args) -> int:
@@ -76,6 +70,6 @@ def cmd_eval(args) -> int:
     if extra:
         print(f"{len(extra)} predicted model(s) not in GT, ignored: {', '.join(extra[:10])}", file=sys.stderr)
     if args.json_out:
-        _write_json(Path(args.json_out), {"settings": settings.to_dict(), "models": rows, "mean": mean,
+        write_json(Path(args.json_out), {"settings": settings.to_dict(), "models": rows, "mean": mean,
                                           "missing": missing, "extra": extra})
     return 0

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
-import os
 from pathlib import Path
+
+from ..layout import write_json
 
 
 def _csv_ints(text: str) -> list[int]:
@@ -86,9 +86,6 @@ def cmd_fit(args) -> int:
           f"in {t['total']:.1f} s (lift {t['lift']:.1f}, init {t['init']:.1f}, refine {t['refine']:.1f}) "
           f"-> {args.out}")
     if args.stats:
-        out = Path(args.stats)
-        tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}")
-        tmp.write_text(json.dumps({"model_id": doc.model_id, "timings_s": t, "stats": result.stats,
-                                   "settings": settings.to_dict()}, indent=1) + "\n")
-        os.replace(tmp, out)
+        write_json(Path(args.stats), {"model_id": doc.model_id, "timings_s": t, "stats": result.stats,
+                                      "settings": settings.to_dict()})
     return 0

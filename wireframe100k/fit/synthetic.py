@@ -20,7 +20,7 @@ import numpy as np
 import trimesh
 
 from ..cameras import Camera, focal_from_fov, intrinsics, look_at
-from ..curves import BezierChain, CurvesDocument, Ellipse, Line
+from ..curves import BezierChain, CurvesDocument, Ellipse
 from ..raster.scenes import box_curves, box_mesh
 from ..recipe import MaskConfig
 
