@@ -7,8 +7,6 @@ from, and its masks must sit on real depth / normal discontinuities.
 
 from __future__ import annotations
 
-import tarfile
-
 import numpy as np
 import pytest
 
@@ -79,27 +77,15 @@ def test_loader_resize_keeps_curves_on_their_masks(oracle_split):
         assert total > 200 and hits / total >= 0.97, (hits, total)
 
 
-def test_label_qa_on_rendered_parts_at_256(oracle_split, tmp_path):
+def test_label_qa_on_rendered_parts_at_256(oracle_split):
     from wireframe100k.raster.qa import qa_model, summarize
 
     cfg = load_recipe(REPO / "recipes" / "oracle.yaml").masks
-    reports = []
-    for model_id in list_model_ids(oracle_split):
-        _unpack(oracle_split, model_id, tmp_path / model_id)
-        reports.append(qa_model(tmp_path / model_id, cfg))
+    reports = [qa_model(read_model(oracle_split, m), cfg) for m in list_model_ids(oracle_split)]
     s = summarize(reports, cfg)
     assert s["discontinuity_share"] >= 0.95, s
     assert s["reprojection_median_rel"] < 0.005, s
     assert not s["problems"], s["problems"]
-
-
-def _unpack(split, model_id, out):
-    out.mkdir()
-    for tar_path in sorted(split.glob("shard-*.tar")):
-        with tarfile.open(tar_path) as tar:
-            for m in tar.getmembers():
-                if m.name.startswith(model_id + "."):
-                    (out / m.name[len(model_id) + 1:]).write_bytes(tar.extractfile(m).read())
 
 
 def test_oracle_fit_gives_back_the_curves(oracle_split):

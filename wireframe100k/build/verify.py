@@ -12,9 +12,7 @@ from __future__ import annotations
 import io
 import json
 import tarfile
-import tempfile
 from collections import defaultdict
-from pathlib import Path
 
 import fsspec
 import numpy as np
@@ -138,7 +136,7 @@ def verify_split(url: str, qa: bool = True) -> dict:
             n_errors = len(errors)
             report["views"] += _check_model(model_id, files, path, errors)
             if qa and len(errors) == n_errors:
-                qa_models.append(_qa_model(model_id, files, qa_cfg))
+                qa_models.append(_qa_model(model_id, files, qa_cfg, path))
     if qa:
         from ..raster.qa import summarize
 
@@ -149,15 +147,12 @@ def verify_split(url: str, qa: bool = True) -> dict:
     return report
 
 
-def _qa_model(model_id: str, files: dict[str, bytes], cfg) -> dict:
+def _qa_model(model_id: str, files: dict[str, bytes], cfg, where: str) -> dict:
+    """Label QA of one model straight from its shard members (lazily decoded images)."""
+    from ..data import decode_model
     from ..raster.qa import qa_model
 
-    with tempfile.TemporaryDirectory(prefix="wf100k-verify-") as d:
-        for name, data in files.items():
-            Path(d, name).write_bytes(data)
-        out = qa_model(Path(d), cfg)
-    out["model_id"] = model_id
-    return out
+    return qa_model(decode_model(model_id, files, where=where, prefixed=False, lazy_images=True), cfg)
 
 
 def format_report(report: dict) -> str:
