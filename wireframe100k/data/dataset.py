@@ -26,7 +26,6 @@ models read before the damage).
 from __future__ import annotations
 
 import itertools
-import math
 import random
 import warnings
 from typing import Iterator, Sequence
@@ -40,6 +39,7 @@ from ..errors import DataError
 from ..recipe import model_rng, model_seed
 from .reader import decode_model, iter_shard_members, member_views, shard_urls, view_of
 from .samples import choose_views, make_sample
+from .shm import DEFAULT_POOL_BYTES, worker_pool
 from .transforms import Augment
 
 ON_ERROR = ("raise", "skip")
@@ -58,6 +58,9 @@ class Wireframe100K(IterableDataset):
     order and a buffer of ``shuffle_buffer`` models. ``resample``: draw shards with replacement
     (endless unless ``epoch_length`` samples). ``rank`` / ``world_size``: this process's share
     (default from ``torch.distributed``). ``on_error``: "raise" or "skip" (warn and go on).
+    ``shm_pool_bytes``: shared memory each DataLoader worker keeps for reuse (``data.shm``; 0: a
+    fresh block per sample). A worker's sample tensors are views of a pooled block: a custom
+    collate that keeps them must copy them (``torch.stack`` / ``cat`` do) or send them as they are.
     """
 
     def __init__(self, source, views=(2, 12), seed: int = 0, *, view_ids: Sequence[int] | None = None,
@@ -65,7 +68,8 @@ class Wireframe100K(IterableDataset):
                  image_dtype: str = "float32",
                  curve_points: int = 64, shuffle: bool = True, shuffle_buffer: int = 4,
                  resample: bool = False, epoch_length: int | None = None,
-                 rank: int | None = None, world_size: int | None = None, on_error: str = "raise"):
+                 rank: int | None = None, world_size: int | None = None, on_error: str = "raise",
+                 shm_pool_bytes: int = DEFAULT_POOL_BYTES):
         super().__init__()
         if isinstance(source, (list, tuple)):
             self.urls = [str(u) for u in source]
@@ -91,6 +95,7 @@ class Wireframe100K(IterableDataset):
         self.shuffle, self.shuffle_buffer = shuffle, shuffle_buffer
         self.resample, self.epoch_length = resample, epoch_length
         self.rank, self.world_size, self.on_error = rank, world_size, on_error
+        self.shm_pool_bytes = int(shm_pool_bytes)
         self.epoch = 0
 
     def set_epoch(self, epoch: int) -> None:
@@ -156,8 +161,10 @@ class Wireframe100K(IterableDataset):
             tensors: dict = {}
             in_worker = get_worker_info() is not None
 
-            def alloc(spec, zero):  # a fresh shared block is all zeros already
-                tensors.update(new_tensors({k: (shape, _torch_dtype(dt)) for k, (shape, dt) in spec.items()}))
+            def alloc(spec, zero):
+                nonlocal tensors
+                tensors = new_tensors({k: (shape, _torch_dtype(dt)) for k, (shape, dt) in spec.items()},
+                                      zero, self.shm_pool_bytes)
                 return {k: t.numpy() for k, t in tensors.items()}
 
             try:
@@ -169,7 +176,11 @@ class Wireframe100K(IterableDataset):
             except DataError as e:
                 self._fail(e if e.path else DataError(e.message, path=url))
                 continue
-            yield {"model_id": key, **tensors} if in_worker else to_torch(sample)
+            if in_worker:
+                tensors["model_id"] = key
+                yield tensors
+            else:
+                yield to_torch(sample)
 
     def pipeline(self) -> wds.DataPipeline:
         """The webdataset pipeline of the current epoch (what ``__iter__`` runs)."""
@@ -196,21 +207,17 @@ def _torch_dtype(dtype) -> torch.dtype:
     return torch.from_numpy(np.empty(0, dtype)).dtype
 
 
-def new_tensors(spec: dict[str, tuple[tuple[int, ...], torch.dtype]]) -> dict[str, torch.Tensor]:
-    """Zero-filled tensors ``{key: (shape, dtype)}``. Inside a DataLoader worker they are views
-    of one fresh shared-memory block, so handing them to the main process copies nothing and
-    costs one shared-memory segment instead of one per tensor."""
+def new_tensors(spec: dict[str, tuple[tuple[int, ...], torch.dtype]], zero=(),
+                pool_bytes: int = DEFAULT_POOL_BYTES) -> dict[str, torch.Tensor]:
+    """Tensors ``{key: (shape, dtype)}``, zero-filled for the keys in ``zero`` (the others are to be
+    overwritten whole). Inside a DataLoader worker they are views of one shared-memory block lent
+    by the worker's ``shm.SharedBlockPool`` (``pool_bytes`` of blocks; 0: a fresh block each
+    time), so handing them to the main process copies nothing and a reused block costs no page
+    faults."""
     if get_worker_info() is None:
-        return {k: torch.zeros(shape, dtype=dt) for k, (shape, dt) in spec.items()}
-    offsets, total = {}, 0
-    for k, (shape, dt) in spec.items():
-        offsets[k] = total
-        nbytes = math.prod(shape) * dt.itemsize
-        total += -(-nbytes // 64) * 64  # 64-byte aligned, so every dtype's view is valid
-    # a new shared block is zero-filled by the kernel; share_memory_() would copy into one
-    storage = torch.UntypedStorage._new_shared(max(total, 64))
-    return {k: torch.empty(0, dtype=dt).set_(storage, offsets[k] // dt.itemsize, shape)
-            for k, (shape, dt) in spec.items()}
+        return {k: (torch.zeros if k in zero else torch.empty)(shape, dtype=dt)
+                for k, (shape, dt) in spec.items()}
+    return worker_pool(pool_bytes).new_tensors(spec, zero)
 
 
 def to_torch(s: dict) -> dict:
@@ -256,7 +263,9 @@ def collate(samples: list[dict]) -> dict:
             if k == "curve_params":
                 shape[1] = max(s[k].shape[1] for s in samples)
         spec[k] = ((B, *shape), ref.dtype)
-    out = new_tensors(spec)
+    padded = {k for k, (shape, _) in spec.items()
+            if k != "curve_pixels" and any(tuple(s[k].shape) != shape[1:] for s in samples if k in s)}
+    out = new_tensors(spec, zero=padded | {"view_valid", "curve_valid"})
     for k, fill in _PAD.items():
         out[k].fill_(fill)
     for k in ("K", "w2c"):
