@@ -3,12 +3,16 @@ processes, beside the ceiling: decoding the same files with OpenCV (PNG) and Ope
 plain loop on one core. Prints one JSON object.
 
     .venv/bin/python benchmarks/bench_loader.py                 # synthetic 512x512 build
-    .venv/bin/python benchmarks/bench_loader.py --data out/demo # a real split folder
+    .venv/bin/python benchmarks/bench_loader.py --data out/bench-512   # a real split folder
+
+    # real renders at 512 x 512 for --data (4 parts x 12 views, ~4 min on 2 cores):
+    .venv/bin/wireframe100k build recipes/bench-512.yaml --out out/bench-512
 
 Without ``--data`` the build is synthetic (``wireframe100k.data.synthetic`` model folders packed
 into shards with ``build.shards.write_shard``): same files and codecs as a real build, but the
-images are analytic, so their PNG sizes differ from renders; the output says so.
-Goals: >= 100 views/s per core and >= 80 % of the ceiling.
+images are analytic noise, so their PNGs are larger than renders'; the output says so.
+Goals: >= 100 views per CPU-second (main process and workers together) and >= 80 % of the
+ceiling's views per CPU-second.
 """
 
 from __future__ import annotations
@@ -17,7 +21,6 @@ import argparse
 import io
 import json
 import os
-import resource
 import tarfile
 import tempfile
 import time
@@ -43,56 +46,60 @@ def make_build(out: Path, models: int, views: int, size: int, per_shard: int) ->
             "models": models, "views_per_model": views, "size": [size, size], "shards": len(infos)}
 
 
-def _cpu() -> float:
-    """CPU seconds of this process and of its finished children (the DataLoader workers)."""
-    c = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return time.process_time() + c.ru_utime + c.ru_stime
-
-
 def ceiling(urls: list[str]) -> dict:
     """Reading the shards and decoding each view's rgb/fg PNG (cv2.imdecode) and depth EXR
     (OpenEXR) in a plain loop, nothing else: {views, wall, cpu} (seconds)."""
     import OpenEXR
 
     n = 0
-    t0, c0 = time.perf_counter(), _cpu()
+    t0, c0 = time.perf_counter(), time.process_time()
     for url in urls:
         with tarfile.open(url, mode="r|") as tar:
             for info in tar:
                 name = info.name
                 data = tar.extractfile(info).read()
                 if name.endswith(".rgb.png"):
-                    cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+                    cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR_RGB)
                     n += 1
                 elif name.endswith(".fg.png"):
                     cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_GRAYSCALE)
                 elif name.endswith(".depth.exr"):
                     with OpenEXR.File(io.BytesIO(data)) as f:
                         f.channels()["Z"].pixels
-    return {"views": n, "wall": time.perf_counter() - t0, "cpu": _cpu() - c0}
+    return {"views": n, "wall": time.perf_counter() - t0, "cpu": time.process_time() - c0}
 
 
-def loader(split: str, workers: int, masks: str, image_dtype: str, epoch: int) -> dict:
-    """One epoch of ``Wireframe100K`` (views 2-12) through a DataLoader: wall-clock rate after
-    the first sample (worker start-up excluded), and CPU seconds of everything (main process and
-    workers, start-up included) for all views."""
+def _proc_cpu(pid: int) -> float:
+    """CPU seconds (user + system) of a live process, from /proc (Linux)."""
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def loader(split: str, workers: int, masks: str, image_dtype: str, epochs: int) -> dict:
+    """``epochs`` epochs of ``Wireframe100K`` (views 2-12) through one DataLoader with persistent
+    workers, timed from the first sample on (worker start-up excluded: a training run pays it
+    once): wall-clock rate, and CPU seconds of the main process and the workers over the same
+    window."""
     import torch
 
     from wireframe100k.data import Wireframe100K
 
     ds = Wireframe100K(split, views=(2, 12), seed=0, masks=masks, image_dtype=image_dtype)
-    ds.set_epoch(epoch)
     dl = torch.utils.data.DataLoader(ds, batch_size=None, num_workers=workers,
+                                     persistent_workers=workers > 0,
                                      prefetch_factor=4 if workers else None)
-    c0 = _cpu()
     it = iter(dl)
-    total = len(next(it)["view_ids"])
-    n, t0 = 0, time.perf_counter()
-    for s in it:
-        n += len(s["view_ids"])
-    wall = time.perf_counter() - t0
-    del it, s  # joins the workers, so their CPU time is counted
-    return {"views": n, "wall": wall, "all_views": total + n, "cpu": _cpu() - c0}
+    next(it)
+    pids = [w.pid for w in getattr(it, "_workers", [])]
+    n, t0, c0 = 0, time.perf_counter(), time.process_time() + sum(map(_proc_cpu, pids))
+    for epoch in range(epochs):
+        if epoch:
+            it = iter(dl)
+        for s in it:
+            n += len(s["view_ids"])
+    wall, cpu = time.perf_counter() - t0, time.process_time() + sum(map(_proc_cpu, pids)) - c0
+    return {"views": n, "wall": wall, "cpu": cpu}
 
 
 def main() -> None:
@@ -101,6 +108,7 @@ def main() -> None:
     ap.add_argument("--models", type=int, default=12)
     ap.add_argument("--views", type=int, default=24, help="views per synthetic model")
     ap.add_argument("--size", type=int, default=512)
+    ap.add_argument("--epochs", type=int, default=3, help="epochs per DataLoader (persistent workers)")
     ap.add_argument("--rounds", type=int, default=3,
                     help="interleaved repetitions; the best rate of each is reported (shared machines are noisy)")
     args = ap.parse_args()
@@ -121,18 +129,19 @@ def main() -> None:
         for r in range(args.rounds):
             runs["ceiling"].append(ceiling(urls))
             for c in configs:
-                runs.setdefault(c, []).append(loader(split, *c, epoch=r))
+                runs.setdefault(c, []).append(loader(split, *c, epochs=args.epochs))
         ceil_wall = max(x["views"] / x["wall"] for x in runs["ceiling"])
         ceil_cpu = max(x["views"] / x["cpu"] for x in runs["ceiling"])
         result = {"build": build, "cpu_count": os.cpu_count(), "load_average": os.getloadavg(),
                   "rounds": args.rounds,
-                  "note": "best of the rounds; per_cpu_s = views per CPU-second of every process "
-                          "involved (robust to other load on the machine)",
+                  "note": "best of the rounds; loader rates from the first sample on, persistent "
+                          "workers; views_per_cpu_s = views per CPU-second of the main process and "
+                          "the workers together (robust to other load on the machine)",
                   "ceiling_1core": {"views_per_s": round(ceil_wall, 1), "views_per_cpu_s": round(ceil_cpu, 1)},
                   "loader": []}
         for w, m, dt in configs:
             wall = max(x["views"] / x["wall"] for x in runs[(w, m, dt)])
-            cpu = max(x["all_views"] / x["cpu"] for x in runs[(w, m, dt)])
+            cpu = max(x["views"] / x["cpu"] for x in runs[(w, m, dt)])
             result["loader"].append({
                 "workers": w, "masks": m, "images": dt, "views_per_s": round(wall, 1),
                 "views_per_s_per_worker": round(wall / max(1, w), 1),

@@ -72,11 +72,11 @@ def encode_png(img: np.ndarray) -> bytes:
 
 def decode_png(data: bytes, channels: int) -> np.ndarray:
     """Decode PNG bytes into (H, W) for ``channels=1`` or (H, W, 3) RGB for ``channels=3``."""
-    flag = cv2.IMREAD_GRAYSCALE if channels == 1 else cv2.IMREAD_COLOR
+    flag = cv2.IMREAD_GRAYSCALE if channels == 1 else cv2.IMREAD_COLOR_RGB  # decoded as RGB, no swap
     img = cv2.imdecode(np.frombuffer(data, np.uint8), flag)
     if img is None:
         raise LayoutError("not a decodable PNG")
-    return img if channels == 1 else cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+    return img
 
 
 def encode_depth_exr(depth: np.ndarray) -> bytes:
@@ -133,9 +133,10 @@ def encode_curve_pixels(yx: np.ndarray, ids: np.ndarray) -> bytes:
 
 def decode_curve_pixels(data: bytes) -> tuple[np.ndarray, np.ndarray]:
     """``yx`` (N, 2) uint16 and ``id`` (N,) uint16 from NPZ bytes."""
-    try:
-        with np.load(io.BytesIO(data), allow_pickle=False) as z:
-            yx, ids = z["yx"], z["id"]
+    try:  # np.load's NpzFile costs twice this per file, and a view has one
+        with zipfile.ZipFile(io.BytesIO(data)) as z:
+            yx, ids = (np.lib.format.read_array(io.BytesIO(z.read(f"{k}.npy")), allow_pickle=False)
+                       for k in ("yx", "id"))
     except Exception as e:
         raise LayoutError(f"not a readable curves.npz ({e})") from None
     if yx.ndim != 2 or yx.shape[1:] != (2,) or ids.shape != (len(yx),):

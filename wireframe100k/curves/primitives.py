@@ -28,7 +28,7 @@ def _as_points(x, name: str) -> np.ndarray:
     a = np.asarray(x, dtype=np.float64)
     if a.shape != (3,):
         raise ValueError(f"{name} must be a 3-vector, got shape {a.shape}")
-    if not np.all(np.isfinite(a)):
+    if not np.isfinite(a).all():
         raise ValueError(f"{name} must be finite, got {a.tolist()}")
     return a
 

@@ -29,12 +29,13 @@ def _vec(d: dict, key: str, where: str) -> list[float]:
     if key not in d:
         raise CurveSchemaError(f"{where}: missing field '{key}'")
     v = d[key]
-    if (not isinstance(v, (list, tuple)) or len(v) != 3
-            or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)):
-        raise CurveSchemaError(f"{where}: field '{key}' must be a list of 3 numbers, got {v!r}")
-    if not all(math.isfinite(x) for x in v):
-        raise CurveSchemaError(f"{where}: field '{key}' must be finite, got {v!r}")
-    return [float(x) for x in v]
+    if isinstance(v, (list, tuple)) and len(v) == 3:
+        out = [float(x) for x in v if isinstance(x, (int, float)) and not isinstance(x, bool)]
+        if len(out) == 3:
+            if math.isfinite(out[0]) and math.isfinite(out[1]) and math.isfinite(out[2]):
+                return out
+            raise CurveSchemaError(f"{where}: field '{key}' must be finite, got {v!r}")
+    raise CurveSchemaError(f"{where}: field '{key}' must be a list of 3 numbers, got {v!r}")
 
 
 def _num(d: dict, key: str, where: str) -> float:

@@ -35,6 +35,7 @@ import torch
 import webdataset as wds
 from torch.utils.data import IterableDataset, get_worker_info
 
+from .. import layout
 from ..errors import DataError
 from ..recipe import model_rng, model_seed
 from .reader import decode_model, iter_shard_members, member_views, shard_urls, view_of
@@ -43,6 +44,7 @@ from .shm import DEFAULT_POOL_BYTES, worker_pool
 from .transforms import Augment
 
 ON_ERROR = ("raise", "skip")
+_MODEL_FILES = (layout.CURVES_FILE, layout.SCENE_FILE)  # the per-model members a sample decodes
 
 
 class Wireframe100K(IterableDataset):
@@ -144,7 +146,7 @@ class Wireframe100K(IterableDataset):
                     return []
                 picked[key] = (chosen, rng)
                 keep = set(chosen)
-                return [n for n in names if view_of(n) is None or view_of(n) in keep]
+                return [n for n in names if n in _MODEL_FILES or view_of(n) in keep]  # not mesh.ply
 
             try:
                 for key, files in iter_shard_members(url, select=select):

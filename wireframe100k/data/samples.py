@@ -17,6 +17,7 @@ Arrays of a sample with V views of Ho x Wo pixels and Q curve instances (see ``m
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 
 from ..curves import CURVE_CLASS_IDS, BezierChain, Curve, Ellipse, Line
@@ -76,11 +77,48 @@ def curve_from_params(curve_type: int, params, length: int | None = None, curve_
 
 def arc_length_points(c: Curve, n: int) -> np.ndarray:
     """``n`` points uniform by arc length from one end to the other, (n, 3) float64."""
-    t0, t1 = c.domain()
-    pieces = max(1, int(np.ceil(t1 - t0))) if isinstance(c, BezierChain) else 1
-    t = np.linspace(t0, t1, _ARC_SAMPLES * pieces + 1)
-    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(c.points(t), axis=0), axis=1))])
-    return c.points(np.interp(np.linspace(0.0, s[-1], n), s, t))
+    return curve_points([c], n)[0]
+
+
+def _uniform_by_length(pts: np.ndarray, t: np.ndarray, n: int) -> np.ndarray:
+    """Parameters of ``n`` points uniform by chord length along the tabulated ``pts`` (K, 3) at ``t``."""
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+    return np.interp(np.linspace(0.0, s[-1], n), s, t)
+
+
+def curve_points(curves: list[Curve], n: int) -> np.ndarray:
+    """``n`` points per curve uniform by arc length, end to end: (Q, n, 3) float64. Lines and
+    ellipses are evaluated together (a sample has tens of them); arc length is tabulated on
+    ``_ARC_SAMPLES`` chords per piece."""
+    out = np.empty((len(curves), n, 3))
+    lines = [i for i, c in enumerate(curves) if isinstance(c, Line)]
+    if lines:  # constant speed: uniform in t is uniform in length
+        p0 = np.array([curves[i].p0 for i in lines])
+        p1 = np.array([curves[i].p1 for i in lines])
+        out[lines] = p0[:, None] + np.linspace(0.0, 1.0, n)[None, :, None] * (p1 - p0)[:, None]
+    ells = [i for i, c in enumerate(curves) if isinstance(c, Ellipse)]
+    if ells:
+        E = [curves[i] for i in ells]
+        center, major = np.array([e.center for e in E]), np.array([e.major for e in E])
+        minor = np.cross(np.array([e.normal for e in E]), major)
+        ab = np.array([(e.a, e.b) for e in E])
+        t0, t1 = np.array([e.t0 for e in E]), np.array([e.t1 for e in E])
+
+        def at(t):  # (E, K) parameters -> (E, K, 3) points
+            return (center[:, None] + (ab[:, 0, None] * np.cos(t))[..., None] * major[:, None]
+                    + (ab[:, 1, None] * np.sin(t))[..., None] * minor[:, None])
+
+        table = t0[:, None] + (t1 - t0)[:, None] * np.linspace(0.0, 1.0, _ARC_SAMPLES + 1)
+        s = np.cumsum(np.linalg.norm(np.diff(at(table), axis=1), axis=2), axis=1)
+        s = np.concatenate([np.zeros((len(E), 1)), s], axis=1)
+        u = np.linspace(0.0, 1.0, n)
+        out[ells] = at(np.stack([np.interp(u * si[-1], si, ti) for si, ti in zip(s, table)]))
+    for i, c in enumerate(curves):
+        if isinstance(c, BezierChain):
+            t0, t1 = c.domain()
+            t = np.linspace(t0, t1, _ARC_SAMPLES * max(1, int(np.ceil(t1 - t0))) + 1)
+            out[i] = c.points(_uniform_by_length(c.points(t), t, n))
+    return out
 
 
 def numpy_alloc(spec: dict[str, tuple[tuple[int, ...], np.dtype]], zero: set[str]) -> dict[str, np.ndarray]:
@@ -128,8 +166,7 @@ def make_sample(model: ModelData, *, size: tuple[int, int] | None = None, augmen
         "curve_types": np.array([CURVE_CLASS_IDS[c.type] for c in curves], np.int64),
         "curve_pixels": np.concatenate([np.column_stack([np.full(len(i), v), np.searchsorted(curve_ids, i), yx])
                                         for v, (yx, i) in enumerate(pix)]).astype(np.int64),
-        "curve_points": np.stack([arc_length_points(c, n_curve_points) for c in curves])
-        if curves else np.zeros((0, n_curve_points, 3)),
+        "curve_points": curve_points(curves, n_curve_points),
         "curve_param_len": np.array([len(p) for p in vecs], np.int64),
     }
     dtypes = {"K": np.float32, "w2c": np.float32, "curve_points": np.float32}
@@ -147,11 +184,12 @@ def make_sample(model: ModelData, *, size: tuple[int, int] | None = None, augmen
         out["curve_params"][j, :len(p)] = p
     # each view is written once, straight into the sample's arrays (no stacking copies)
     for k, (v, w) in enumerate(zip(model.views, warps)):
-        rgb = w.rgb(v.rgb).transpose(2, 0, 1)
-        if image_dtype == "uint8":
-            out["images"][k] = rgb
-        else:
-            np.multiply(rgb, np.float32(1 / 255), out=out["images"][k])
+        # channel planes first: a contiguous plane converts ~2x faster than a strided HWC channel
+        for c, plane in enumerate(cv2.split(w.rgb(v.rgb))):
+            if image_dtype == "uint8":
+                out["images"][k, c] = plane
+            else:
+                np.multiply(plane, np.float32(1 / 255), out=out["images"][k, c])
         out["depth"][k, 0] = w.depth(v.depth)
         out["fg"][k, 0] = w.mask(v.fg)
     if masks == "dense":
