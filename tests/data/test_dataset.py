@@ -188,6 +188,21 @@ def test_each_model_once_per_epoch_over_two_ranks_and_two_workers(built):
     assert per_epoch[0] != per_epoch[1]  # views redrawn per epoch
 
 
+def test_batches_packed_in_the_workers_hold_each_model_once(built):
+    ds = Wireframe100K(built["split"], views=(2, 4), seed=4, size=(24, 32), batch_views=7)
+    ref = {s["model_id"]: s for s in Wireframe100K(built["split"], views=(2, 4), seed=4, size=(24, 32))}
+    got = []
+    for b in torch.utils.data.DataLoader(ds, batch_size=None, num_workers=2):
+        n_views = int(b["view_valid"].sum())
+        assert n_views <= 7 or len(b["model_id"]) == 1
+        for i, mid in enumerate(b["model_id"]):
+            V = len(ref[mid]["view_ids"])
+            assert torch.equal(b["images"][i, :V], ref[mid]["images"]), mid
+            assert torch.equal(b["curve_pixels"][b["curve_pixels"][:, 0] == i, 1:], ref[mid]["curve_pixels"])
+        got += b["model_id"]
+    assert sorted(got) == built["ids"]
+
+
 def test_deterministic_given_seed_and_epoch_whatever_the_workers(built):
     def run(seed, workers, epoch=0):
         ds = Wireframe100K(built["split"], views=(2, 4), seed=seed, size=(24, 32), augment=Augment())

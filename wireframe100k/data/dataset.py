@@ -58,8 +58,11 @@ class Wireframe100K(IterableDataset):
     v, q, y, x). ``image_dtype``: "float32" ([0, 1]) or "uint8" (0-255: a quarter of the bytes
     to move; divide on the GPU). ``curve_points``: P, points per curve. ``shuffle``: shard
     order and a buffer of ``shuffle_buffer`` models. ``resample``: draw shards with replacement
-    (endless unless ``epoch_length`` samples). ``rank`` / ``world_size``: this process's share
-    (default from ``torch.distributed``). ``on_error``: "raise" or "skip" (warn and go on).
+    (endless unless ``epoch_length`` items: samples, or batches with ``batch_views``). ``rank`` /
+    ``world_size``: this process's share (default from ``torch.distributed``). ``on_error``: "raise" or "skip" (warn and go on).
+    ``batch_views``: yield ``collate``d batches of consecutive samples holding at most that many
+    views together (the paper's 48 images per batch; a sample with more views is a batch of its
+    own), packed inside the DataLoader workers, so the main process gets them without a copy.
     ``shm_pool_bytes``: shared memory each DataLoader worker keeps for reuse (``data.shm``; 0: a
     fresh block per sample). A worker's sample tensors are views of a pooled block: a custom
     collate that keeps them must copy them (``torch.stack`` / ``cat`` do) or send them as they are.
@@ -71,7 +74,7 @@ class Wireframe100K(IterableDataset):
                  curve_points: int = 64, shuffle: bool = True, shuffle_buffer: int = 4,
                  resample: bool = False, epoch_length: int | None = None,
                  rank: int | None = None, world_size: int | None = None, on_error: str = "raise",
-                 shm_pool_bytes: int = DEFAULT_POOL_BYTES):
+                 batch_views: int | None = None, shm_pool_bytes: int = DEFAULT_POOL_BYTES):
         super().__init__()
         if isinstance(source, (list, tuple)):
             self.urls = [str(u) for u in source]
@@ -97,7 +100,9 @@ class Wireframe100K(IterableDataset):
         self.shuffle, self.shuffle_buffer = shuffle, shuffle_buffer
         self.resample, self.epoch_length = resample, epoch_length
         self.rank, self.world_size, self.on_error = rank, world_size, on_error
-        self.shm_pool_bytes = int(shm_pool_bytes)
+        if batch_views is not None and batch_views < 1:
+            raise ValueError(f"batch_views must be >= 1, got {batch_views!r}")
+        self.batch_views, self.shm_pool_bytes = batch_views, int(shm_pool_bytes)
         self.epoch = 0
 
     def set_epoch(self, epoch: int) -> None:
@@ -184,6 +189,10 @@ class Wireframe100K(IterableDataset):
             else:
                 yield to_torch(sample)
 
+    def _batches(self, src):
+        for group in pack_views(src, self.batch_views):
+            yield collate(group)
+
     def pipeline(self) -> wds.DataPipeline:
         """The webdataset pipeline of the current epoch (what ``__iter__`` runs)."""
         if self.resample:
@@ -198,11 +207,28 @@ class Wireframe100K(IterableDataset):
             stages.append(wds.shuffle(self.shuffle_buffer, initial=self.shuffle_buffer,
                                       rng=random.Random(self._worker_seed())))
         stages.append(self._samples)
+        if self.batch_views:
+            stages.append(self._batches)
         pipe = wds.DataPipeline(*stages)
         return pipe.with_epoch(self.epoch_length) if self.epoch_length else pipe
 
     def __iter__(self) -> Iterator[dict]:
         return iter(self.pipeline())
+
+
+def pack_views(samples, batch_views: int):
+    """Group consecutive samples so that each group holds at most ``batch_views`` views (at least
+    one sample, however many views it has): lists of samples."""
+    group, n = [], 0
+    for s in samples:
+        v = len(s["view_ids"])
+        if group and n + v > batch_views:
+            yield group
+            group, n = [], 0
+        group.append(s)
+        n += v
+    if group:
+        yield group
 
 
 def _torch_dtype(dtype) -> torch.dtype:

@@ -22,7 +22,7 @@ import os
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Iterable, Iterator, Optional
+from typing import Iterator, Optional
 
 import torch
 
@@ -59,21 +59,6 @@ def lr_factor(step: int, cfg: TrainConfig) -> float:
         return (step + 1) / cfg.warmup
     span = max(1, cfg.steps - cfg.warmup)
     return 0.1 + 0.9 * 0.5 * (1 + math.cos(math.pi * min(1.0, (step - cfg.warmup) / span)))
-
-
-def pack_views(samples: Iterable[dict], batch_views: int) -> Iterator[list]:
-    """Group consecutive samples so each group holds at most ``batch_views`` views (at least one
-    sample, however many views it has)."""
-    group, n = [], 0
-    for s in samples:
-        v = len(s["view_ids"])
-        if group and n + v > batch_views:
-            yield group
-            group, n = [], 0
-        group.append(s)
-        n += v
-    if group:
-        yield group
 
 
 def to_device(batch: dict, device) -> dict:
@@ -182,10 +167,11 @@ def train(data, run, tcfg: TrainConfig, mcfg: ModelConfig, lcfg: LossConfig, dev
     On a resumed run the model and loss settings come from its checkpoint (those given are ignored,
     with a warning if they differ); the training settings given apply (e.g. more ``steps``).
     """
-    from ..data import Wireframe100K, collate
+    from ..data import Wireframe100K
 
     run = Path(run)
-    ds = Wireframe100K(str(data), views=tuple(tcfg.views), seed=tcfg.seed, size=tcfg.size, resample=True)
+    ds = Wireframe100K(str(data), views=tuple(tcfg.views), seed=tcfg.seed, size=tcfg.size, resample=True,
+                       batch_views=tcfg.batch_views)
     ckpt_path = run / "checkpoints" / CHECKPOINT
     start = 0
     if ckpt_path.exists():
@@ -202,6 +188,6 @@ def train(data, run, tcfg: TrainConfig, mcfg: ModelConfig, lcfg: LossConfig, dev
                                                 "train": _config_dict(tcfg), "data": str(data)})
     model = build_model(mcfg, tcfg.seed)
     ds.set_epoch(start)  # a fresh, reproducible stream for each (re)start
+    # batches are packed and collated in the workers: the main process only moves them to the device
     loader = torch.utils.data.DataLoader(ds, batch_size=None, num_workers=tcfg.workers)
-    batches = (collate(g) for g in pack_views(loader, tcfg.batch_views))
-    return train_loop(model, batches, run, tcfg, lcfg, device, progress)
+    return train_loop(model, iter(loader), run, tcfg, lcfg, device, progress)
