@@ -76,7 +76,7 @@ def _proc_cpu(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def loader(split: str, workers: int, masks: str, image_dtype: str, epochs: int) -> dict:
+def loader(split: str, workers: int, masks: str, image_dtype: str, batch_views: int | None, epochs: int) -> dict:
     """``epochs`` epochs of ``Wireframe100K`` (views 2-12) through one DataLoader with persistent
     workers, timed from the first sample on (worker start-up excluded: a training run pays it
     once): wall-clock rate, and CPU seconds of the main process and the workers over the same
@@ -85,7 +85,8 @@ def loader(split: str, workers: int, masks: str, image_dtype: str, epochs: int) 
 
     from wireframe100k.data import Wireframe100K
 
-    ds = Wireframe100K(split, views=(2, 12), seed=0, masks=masks, image_dtype=image_dtype)
+    ds = Wireframe100K(split, views=(2, 12), seed=0, masks=masks, image_dtype=image_dtype,
+                       batch_views=batch_views)
     dl = torch.utils.data.DataLoader(ds, batch_size=None, num_workers=workers,
                                      persistent_workers=workers > 0,
                                      prefetch_factor=4 if workers else None)
@@ -97,7 +98,7 @@ def loader(split: str, workers: int, masks: str, image_dtype: str, epochs: int) 
         if epoch:
             it = iter(dl)
         for s in it:
-            n += len(s["view_ids"])
+            n += int(s["view_valid"].sum()) if batch_views else len(s["view_ids"])
     wall, cpu = time.perf_counter() - t0, time.process_time() + sum(map(_proc_cpu, pids)) - c0
     return {"views": n, "wall": wall, "cpu": cpu}
 
@@ -124,7 +125,9 @@ def main() -> None:
             build["build_seconds"] = round(time.perf_counter() - t0, 1)
             split = str(Path(tmp) / "split")
         urls = shard_urls(split)
-        configs = [(w, m, "float32") for m in ("dense", "sparse") for w in (0, 1, 2)] + [(1, "sparse", "uint8")]
+        # (workers, masks, images, batch_views): samples in the main process, then the options
+        configs = ([(w, m, "float32", None) for m in ("dense", "sparse") for w in (0, 1, 2)]
+                   + [(1, "sparse", "uint8", None), (1, "sparse", "float32", 48), (2, "sparse", "float32", 48)])
         runs: dict = {"ceiling": []}
         for r in range(args.rounds):
             runs["ceiling"].append(ceiling(urls))
@@ -139,14 +142,16 @@ def main() -> None:
                           "the workers together (robust to other load on the machine)",
                   "ceiling_1core": {"views_per_s": round(ceil_wall, 1), "views_per_cpu_s": round(ceil_cpu, 1)},
                   "loader": []}
-        for w, m, dt in configs:
-            wall = max(x["views"] / x["wall"] for x in runs[(w, m, dt)])
-            cpu = max(x["views"] / x["cpu"] for x in runs[(w, m, dt)])
+        for c in configs:
+            w, m, dt, bv = c
+            wall = max(x["views"] / x["wall"] for x in runs[c])
+            cpu = max(x["views"] / x["cpu"] for x in runs[c])
             result["loader"].append({
-                "workers": w, "masks": m, "images": dt, "views_per_s": round(wall, 1),
+                "workers": w, "masks": m, "images": dt, "batch_views": bv, "views_per_s": round(wall, 1),
                 "views_per_s_per_worker": round(wall / max(1, w), 1),
                 "views_per_cpu_s": round(cpu, 1), "fraction_of_ceiling_per_cpu_s": round(cpu / ceil_cpu, 3)})
-        one = {f'{x["masks"]}/{x["images"]}': x for x in result["loader"] if x["workers"] == 1}
+        one = {f'{x["masks"]}/{x["images"]}' + (f'/batches of {x["batch_views"]}' if x["batch_views"] else ""): x
+               for x in result["loader"] if x["workers"] == 1}
         result["goals"] = {
             "views_per_cpu_s>=100": {k: x["views_per_cpu_s"] >= 100 for k, x in one.items()},
             "fraction_of_ceiling>=0.8": {k: x["fraction_of_ceiling_per_cpu_s"] >= 0.8 for k, x in one.items()},

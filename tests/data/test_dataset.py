@@ -282,6 +282,23 @@ def test_skip_goes_on_with_a_warning(built, damaged):
     assert any("shard-000003.tar" in m and "truncated" in m for m in msgs)
 
 
+def test_a_corrupt_image_skips_its_sample_batched_or_not(built, tmp_path):
+    split = tmp_path / "bad-png"
+    shutil.copytree(built["split"], split)
+    bad = built["ids"][5]
+    p = split / f"shard-{5 // built['per_shard']:06d}.tar"
+    data = bytearray(p.read_bytes())
+    for v in range(built["n_views"]):
+        at = data.index(f"{bad}.v{v:03d}.rgb.png".encode()) + 512 + 8  # past the PNG signature
+        data[at:at + 16] = bytes(16)
+    p.write_bytes(bytes(data))
+    for batch_views in (None, 5):
+        ds = Wireframe100K(split, views=2, seed=1, masks="sparse", on_error="skip", batch_views=batch_views)
+        with pytest.warns(UserWarning, match=rf"{p.name}: member {bad}.v00\d.rgb.png: not a decodable PNG"):
+            got = [m for s in ds for m in ([s["model_id"]] if batch_views is None else s["model_id"])]
+        assert sorted(got) == [m for m in built["ids"] if m != bad], batch_views
+
+
 def test_uint8_images_and_resampling(built):
     f32 = next(iter(Wireframe100K(built["split"], view_ids=[0, 2], shuffle=False)))
     u8 = next(iter(Wireframe100K(built["split"], view_ids=[0, 2], shuffle=False, image_dtype="uint8")))

@@ -77,6 +77,11 @@ def test_batches_collated_in_the_worker_match_and_keep_padding_zero(built):
         ref = reference(built, epoch, size=(24, 32))
         for b in dl:
             assert_same(b, collate([ref[m] for m in b["model_id"]]), b["model_id"])
+            for i, m in enumerate(b["model_id"]):
+                V, Q = len(ref[m]["view_ids"]), len(ref[m]["curve_ids"])
+                assert not b["images"][i, V:].any() and not b["depth"][i, V:].any()
+                assert not b["curve_masks"][i, V:].any() and not b["curve_masks"][i, :, Q:].any()
+                assert not b["curve_points"][i, Q:].any()
             seen += len(b["model_id"])
             del b
     assert seen == 30

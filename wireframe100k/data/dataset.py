@@ -39,7 +39,7 @@ from .. import layout
 from ..errors import DataError
 from ..recipe import model_rng, model_seed
 from .reader import decode_model, iter_shard_members, member_views, shard_urls, view_of
-from .samples import choose_views, make_sample
+from .samples import ZEROED, choose_views, fill_sample, plan_sample
 from .shm import DEFAULT_POOL_BYTES, worker_pool
 from .transforms import Augment
 
@@ -163,35 +163,38 @@ class Wireframe100K(IterableDataset):
             except DataError as e:
                 self._fail(e)
 
-    def _samples(self, src):
+    def _plans(self, src):
+        """-> (url, ``SamplePlan``); the images are decoded later, straight into their place."""
         for url, key, files, chosen, rng in src:
-            tensors: dict = {}
-            in_worker = get_worker_info() is not None
-
-            def alloc(spec, zero):
-                nonlocal tensors
-                tensors = new_tensors({k: (shape, _torch_dtype(dt)) for k, (shape, dt) in spec.items()},
-                                      zero, self.shm_pool_bytes)
-                return {k: t.numpy() for k, t in tensors.items()}
-
             try:
                 model = decode_model(key, files, views=chosen, where=url, lazy_images=True)
-                sample = make_sample(model, size=self.size, augment=self.augment, rng=rng,
-                                     n_curve_points=self.curve_points, masks=self.masks,
-                                     image_dtype=self.image_dtype,
-                                     **({"alloc": alloc} if in_worker else {}))
+                yield url, plan_sample(model, size=self.size, augment=self.augment, rng=rng,
+                                       n_curve_points=self.curve_points, masks=self.masks,
+                                       image_dtype=self.image_dtype)
+            except DataError as e:
+                self._fail(e if e.path else DataError(e.message, path=url))
+
+    def _samples(self, src):
+        for url, plan in src:
+            torch_spec = {k: (shape, _torch_dtype(dt)) for k, (shape, dt) in plan.spec.items()}
+            out = new_tensors(torch_spec, set(ZEROED), self.shm_pool_bytes)
+            try:
+                fill_sample(plan, {k: t.numpy() for k, t in out.items()})
             except DataError as e:
                 self._fail(e if e.path else DataError(e.message, path=url))
                 continue
-            if in_worker:
-                tensors["model_id"] = key
-                yield tensors
-            else:
-                yield to_torch(sample)
+            out["model_id"] = plan.model_id
+            yield out
 
     def _batches(self, src):
-        for group in pack_views(src, self.batch_views):
-            yield collate(group)
+        for group in pack_views(src, self.batch_views, count=lambda item: item[1].n_views):
+            while group:  # a sample whose images fail to decode leaves, and the batch is laid out again
+                try:
+                    yield collate_plans([plan for _, plan in group])
+                    break
+                except _SampleFailed as e:
+                    url, _ = group.pop(e.index)
+                    self._fail(e.error if e.error.path else DataError(e.error.message, path=url))
 
     def pipeline(self) -> wds.DataPipeline:
         """The webdataset pipeline of the current epoch (what ``__iter__`` runs)."""
@@ -206,9 +209,7 @@ class Wireframe100K(IterableDataset):
         if self.shuffle and self.shuffle_buffer > 1:
             stages.append(wds.shuffle(self.shuffle_buffer, initial=self.shuffle_buffer,
                                       rng=random.Random(self._worker_seed())))
-        stages.append(self._samples)
-        if self.batch_views:
-            stages.append(self._batches)
+        stages += [self._plans, self._batches if self.batch_views else self._samples]
         pipe = wds.DataPipeline(*stages)
         return pipe.with_epoch(self.epoch_length) if self.epoch_length else pipe
 
@@ -216,12 +217,12 @@ class Wireframe100K(IterableDataset):
         return iter(self.pipeline())
 
 
-def pack_views(samples, batch_views: int):
+def pack_views(samples, batch_views: int, count=lambda s: len(s["view_ids"])):
     """Group consecutive samples so that each group holds at most ``batch_views`` views (at least
-    one sample, however many views it has): lists of samples."""
+    one sample, however many views it has; ``count(sample)`` gives its views): lists of samples."""
     group, n = [], 0
     for s in samples:
-        v = len(s["view_ids"])
+        v = count(s)
         if group and n + v > batch_views:
             yield group
             group, n = [], 0
@@ -248,14 +249,70 @@ def new_tensors(spec: dict[str, tuple[tuple[int, ...], torch.dtype]], zero=(),
     return worker_pool(pool_bytes).new_tensors(spec, zero)
 
 
-def to_torch(s: dict) -> dict:
-    """The numpy sample (``samples.make_sample``, already in the layout of CONTRACTS.md) as
-    tensors sharing its memory."""
-    return {k: v if k == "model_id" else torch.from_numpy(v) for k, v in s.items()}
-
-
 _PAD = {"view_ids": -1, "curve_ids": -1, "curve_types": -1}
+_PREFILLED = (*_PAD, "K", "w2c")  # padded with -1 / identities, filled whole before the samples
 _PER_VIEW = ("view_ids", "images", "depth", "fg", "K", "w2c", "curve_masks")
+
+
+def _zero_outside(dst: torch.Tensor, shape) -> None:
+    """Zero ``dst`` outside its leading ``shape`` box: the padding, and only it (a pooled block
+    holds old data, and zeroing the whole batch would cost as much as filling it)."""
+    for d, n in enumerate(shape):
+        if n < dst.shape[d]:
+            dst[(*map(slice, shape[:d]), slice(n, None))].zero_()
+
+
+def _new_batch(items: list[dict]) -> dict:
+    """The batch tensors for samples of shapes ``items`` [{key: (shape, torch dtype)}], with the
+    padding of ``view_ids``, ``curve_*`` ids, ``K`` and ``w2c`` filled in and the valid flags set;
+    everything else is written by ``_batch_slot``."""
+    sizes = {tuple(it["images"][0][-2:]) for it in items}
+    if len(sizes) > 1:
+        raise DataError(f"collate: images differ in size {sorted(sizes)}; pass size=(H, W) to the dataset")
+    B = len(items)
+    n_views = [it["view_ids"][0][0] for it in items]
+    n_curves = [it["curve_ids"][0][0] for it in items]
+    vmax, qmax = max(n_views), max(n_curves)
+    spec = {"view_valid": ((B, vmax), torch.bool), "curve_valid": ((B, qmax), torch.bool),
+            "curve_pixels": ((sum(it["curve_pixels"][0][0] for it in items), 5), torch.int64)}
+    for k, (ref, dtype) in items[0].items():
+        if k == "curve_pixels":
+            continue
+        shape = list(ref)
+        if k == "curve_masks":
+            shape[:2] = [vmax, qmax]
+        elif k in _PER_VIEW:
+            shape[0] = vmax
+        else:
+            shape[0] = qmax
+            if k == "curve_params":
+                shape[1] = max(it[k][0][1] for it in items)
+        spec[k] = ((B, *shape), dtype)
+    out = new_tensors(spec, zero={"view_valid", "curve_valid"})  # the rest is written or padded
+    for k, fill in _PAD.items():
+        out[k].fill_(fill)
+    for k in ("K", "w2c"):
+        out[k][:] = torch.eye(out[k].shape[-1])
+    for b, (v, q) in enumerate(zip(n_views, n_curves)):
+        out["view_valid"][b, :v] = True
+        out["curve_valid"][b, :q] = True
+    return out
+
+
+def _batch_slot(out: dict, b: int, row: int, item: dict) -> dict:
+    """The views of sample ``b`` (shapes ``item``) in the batch ``out``, its padding zeroed;
+    ``curve_pixels`` is its (N, 4) part of the batch's rows from ``row`` (column 0 set to b)."""
+    slot = {}
+    for k, (shape, _) in item.items():
+        if k == "curve_pixels":
+            rows = out[k][row:row + shape[0]]
+            rows[:, 0] = b
+            slot[k] = rows[:, 1:]
+        else:
+            slot[k] = out[k][(b, *map(slice, shape))]
+            if k not in _PREFILLED:
+                _zero_outside(out[k][b], shape)
+    return slot
 
 
 def collate(samples: list[dict]) -> dict:
@@ -270,44 +327,39 @@ def collate(samples: list[dict]) -> dict:
     """
     if not samples:
         raise ValueError("collate: no samples")
-    sizes = {tuple(s["images"].shape[-2:]) for s in samples}
-    if len(sizes) > 1:
-        raise DataError(f"collate: images differ in size {sorted(sizes)}; pass size=(H, W) to the dataset")
-    B = len(samples)
-    vmax = max(len(s["view_ids"]) for s in samples)
-    qmax = max(len(s["curve_ids"]) for s in samples)
-    spec = {"view_valid": ((B, vmax), torch.bool), "curve_valid": ((B, qmax), torch.bool),
-            "curve_pixels": ((sum(len(s["curve_pixels"]) for s in samples), 5), torch.int64)}
-    for k, ref in samples[0].items():
-        if k in ("model_id", "curve_pixels"):
-            continue
-        shape = list(ref.shape)
-        if k == "curve_masks":
-            shape[:2] = [vmax, qmax]
-        elif k in _PER_VIEW:
-            shape[0] = vmax
-        else:
-            shape[0] = qmax
-            if k == "curve_params":
-                shape[1] = max(s[k].shape[1] for s in samples)
-        spec[k] = ((B, *shape), ref.dtype)
-    padded = {k for k, (shape, _) in spec.items()
-            if k != "curve_pixels" and any(tuple(s[k].shape) != shape[1:] for s in samples if k in s)}
-    out = new_tensors(spec, zero=padded | {"view_valid", "curve_valid"})
-    for k, fill in _PAD.items():
-        out[k].fill_(fill)
-    for k in ("K", "w2c"):
-        out[k][:] = torch.eye(out[k].shape[-1])
-    row = 0
-    for b, s in enumerate(samples):
-        for k, t in s.items():
-            if k == "curve_pixels":
-                out[k][row:row + len(t), 0] = b
-                out[k][row:row + len(t), 1:] = t
-                row += len(t)
-            elif k != "model_id":
-                out[k][(b, *map(slice, t.shape))] = t
-        out["view_valid"][b, :len(s["view_ids"])] = True
-        out["curve_valid"][b, :len(s["curve_ids"])] = True
+    items = [{k: (tuple(t.shape), t.dtype) for k, t in s.items() if k != "model_id"} for s in samples]
+    out, row = _new_batch(items), 0
+    for b, (s, item) in enumerate(zip(samples, items)):
+        for k, view in _batch_slot(out, b, row, item).items():
+            view.copy_(s[k])
+        row += item["curve_pixels"][0][0]
     out["model_id"] = [s["model_id"] for s in samples]
     return out
+
+
+def collate_plans(plans: list) -> dict:
+    """``collate`` of the samples of ``samples.SamplePlan``s, each written straight into its place
+    in the batch (no per-sample arrays to copy from). Raises ``_SampleFailed`` naming the plan
+    whose images did not decode."""
+    items = [{k: (shape, _torch_dtype(dt)) for k, (shape, dt) in p.spec.items()} for p in plans]
+    out, row = _new_batch(items), 0
+    for b, (plan, item) in enumerate(zip(plans, items)):
+        slot = {k: t.numpy() for k, t in _batch_slot(out, b, row, item).items()}
+        for k in ZEROED:
+            if k in slot:
+                slot[k][...] = 0
+        try:
+            fill_sample(plan, slot)
+        except DataError as e:
+            raise _SampleFailed(b, e) from None
+        row += item["curve_pixels"][0][0]
+    out["model_id"] = [p.model_id for p in plans]
+    return out
+
+
+class _SampleFailed(Exception):
+    """Sample ``index`` of a batch could not be written (its images did not decode)."""
+
+    def __init__(self, index: int, error: DataError):
+        super().__init__(str(error))
+        self.index, self.error = index, error

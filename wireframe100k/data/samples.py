@@ -17,6 +17,8 @@ Arrays of a sample with V views of Ho x Wo pixels and Q curve instances (see ``m
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import cv2
 import numpy as np
 
@@ -121,25 +123,32 @@ def curve_points(curves: list[Curve], n: int) -> np.ndarray:
     return out
 
 
-def numpy_alloc(spec: dict[str, tuple[tuple[int, ...], np.dtype]], zero: set[str]) -> dict[str, np.ndarray]:
-    """The default allocator of ``make_sample``: a numpy array per key, zero-filled for the keys
-    in ``zero`` (the others are overwritten whole, so they are left uninitialised)."""
-    return {k: (np.zeros if k in zero else np.empty)(shape, dtype) for k, (shape, dtype) in spec.items()}
+@dataclass
+class SamplePlan:
+    """Everything of a sample but its per-view images, drawn and checked (``plan_sample``):
+    ``spec`` {key: (shape, dtype)} of its arrays, ``small`` the arrays already computed, and what
+    ``fill_sample`` needs to write the images, depth, fg and masks. ``views`` holds the
+    ``ViewData`` (or ``LazyViewData``) of the model."""
+
+    model_id: str
+    views: list
+    warps: list
+    small: dict
+    params: list
+    spec: dict
+    image_dtype: str
+    masks: str
+
+    @property
+    def n_views(self) -> int:
+        return len(self.views)
 
 
-def make_sample(model: ModelData, *, size: tuple[int, int] | None = None, augment: Augment | None = None,
+def plan_sample(model: ModelData, *, size: tuple[int, int] | None = None, augment: Augment | None = None,
                 rng: np.random.Generator | None = None, n_curve_points: int = 64,
-                masks: str = "dense", image_dtype: str = "float32", alloc=numpy_alloc) -> dict:
-    """The sample of ``model`` over all its decoded views (see the module docstring).
-
-    ``size``: output (H, W) (default the views' own, which must then agree); ``augment`` with
-    ``rng``: random scale / crop / blur per view; ``masks``: "dense" adds ``curve_masks``,
-    "sparse" keeps only ``curve_pixels``. ``image_dtype``: "float32" (in [0, 1]) or "uint8"
-    (0-255, a quarter of the bytes: divide on the GPU). ``alloc(spec, zero) -> {key: array}``
-    makes the output arrays ``spec`` = {key: (shape, dtype)} in one call, zero-filled for the keys
-    in ``zero`` (the torch dataset puts them all in one shared-memory block, which a DataLoader
-    worker then hands over without copying).
-    """
+                masks: str = "dense", image_dtype: str = "float32") -> SamplePlan:
+    """The first half of ``make_sample`` (same arguments): the random draws (augmentation per
+    view), the curve instances and every small array, checked; no image is decoded here."""
     if masks not in ("dense", "sparse"):
         raise ValueError(f"masks must be 'dense' or 'sparse', got {masks!r}")
     if image_dtype not in ("float32", "uint8"):
@@ -157,7 +166,7 @@ def make_sample(model: ModelData, *, size: tuple[int, int] | None = None, augmen
     if unknown:
         raise DataError(f"model {model.model_id}: curve ids {unknown[:5]} in the masks but not in curves.json")
     curves = [by_id[int(i)] for i in curve_ids]
-    vecs = [curve_params_vector(c) for c in curves]
+    params = [curve_params_vector(c) for c in curves]
     small = {
         "view_ids": np.array([v.index for v in model.views], np.int64),
         "K": np.stack([w.K(v.camera.K) for v, w in zip(model.views, warps)]),
@@ -167,32 +176,57 @@ def make_sample(model: ModelData, *, size: tuple[int, int] | None = None, augmen
         "curve_pixels": np.concatenate([np.column_stack([np.full(len(i), v), np.searchsorted(curve_ids, i), yx])
                                         for v, (yx, i) in enumerate(pix)]).astype(np.int64),
         "curve_points": curve_points(curves, n_curve_points),
-        "curve_param_len": np.array([len(p) for p in vecs], np.int64),
+        "curve_param_len": np.array([len(p) for p in params], np.int64),
     }
     dtypes = {"K": np.float32, "w2c": np.float32, "curve_points": np.float32}
     n, q = len(model.views), len(curves)
-    spec = {k: (a.shape, dtypes.get(k, a.dtype)) for k, a in small.items()}
-    spec.update(images=((n, 3, ho, wo), np.dtype(image_dtype)), depth=((n, 1, ho, wo), np.float32),
-                fg=((n, 1, ho, wo), np.float32),
-                curve_params=((q, max([MIN_PARAM_DIM, *map(len, vecs)])), np.float32))
+    spec = {k: (a.shape, np.dtype(dtypes.get(k, a.dtype))) for k, a in small.items()}
+    spec.update(images=((n, 3, ho, wo), np.dtype(image_dtype)), depth=((n, 1, ho, wo), np.dtype(np.float32)),
+                fg=((n, 1, ho, wo), np.dtype(np.float32)),
+                curve_params=((q, max([MIN_PARAM_DIM, *map(len, params)])), np.dtype(np.float32)))
     if masks == "dense":
-        spec["curve_masks"] = ((n, q, ho, wo), np.bool_)
-    out = alloc(spec, {"curve_params", "curve_masks"})
-    for k, a in small.items():
+        spec["curve_masks"] = ((n, q, ho, wo), np.dtype(np.bool_))
+    return SamplePlan(model.model_id, list(model.views), warps, small, params, spec, image_dtype, masks)
+
+
+ZEROED = ("curve_params", "curve_masks")  # the arrays ``fill_sample`` writes only in part
+
+
+def fill_sample(plan: SamplePlan, out: dict) -> None:
+    """Write the sample of ``plan`` into ``out`` {key: array of ``plan.spec``'s shape}, whose
+    ``ZEROED`` arrays are all zeros; the per-view images are decoded here, one view at a time,
+    straight into their place."""
+    for k, a in plan.small.items():
         out[k][...] = a
-    for j, p in enumerate(vecs):
+    for j, p in enumerate(plan.params):
         out["curve_params"][j, :len(p)] = p
-    # each view is written once, straight into the sample's arrays (no stacking copies)
-    for k, (v, w) in enumerate(zip(model.views, warps)):
+    for k, (v, w) in enumerate(zip(plan.views, plan.warps)):
         # channel planes first: a contiguous plane converts ~2x faster than a strided HWC channel
         for c, plane in enumerate(cv2.split(w.rgb(v.rgb))):
-            if image_dtype == "uint8":
+            if plan.image_dtype == "uint8":
                 out["images"][k, c] = plane
             else:
                 np.multiply(plane, np.float32(1 / 255), out=out["images"][k, c])
         out["depth"][k, 0] = w.depth(v.depth)
         out["fg"][k, 0] = w.mask(v.fg)
-    if masks == "dense":
-        out["curve_masks"][tuple(small["curve_pixels"].T)] = True
+    if plan.masks == "dense":
+        out["curve_masks"][tuple(plan.small["curve_pixels"].T)] = True
+
+
+def make_sample(model: ModelData, *, size: tuple[int, int] | None = None, augment: Augment | None = None,
+                rng: np.random.Generator | None = None, n_curve_points: int = 64,
+                masks: str = "dense", image_dtype: str = "float32") -> dict:
+    """The sample of ``model`` over all its decoded views as numpy arrays (see the module
+    docstring): ``plan_sample`` then ``fill_sample`` into fresh arrays.
+
+    ``size``: output (H, W) (default the views' own, which must then agree); ``augment`` with
+    ``rng``: random scale / crop / blur per view; ``masks``: "dense" adds ``curve_masks``,
+    "sparse" keeps only ``curve_pixels``. ``image_dtype``: "float32" (in [0, 1]) or "uint8"
+    (0-255, a quarter of the bytes: divide on the GPU).
+    """
+    plan = plan_sample(model, size=size, augment=augment, rng=rng, n_curve_points=n_curve_points,
+                       masks=masks, image_dtype=image_dtype)
+    out = {k: (np.zeros if k in ZEROED else np.empty)(shape, dt) for k, (shape, dt) in plan.spec.items()}
+    fill_sample(plan, out)
     out["model_id"] = model.model_id
     return out
