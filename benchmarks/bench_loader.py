@@ -78,9 +78,10 @@ def _proc_cpu(pid: int) -> float:
 
 def loader(split: str, workers: int, masks: str, image_dtype: str, batch_views: int | None, epochs: int) -> dict:
     """``epochs`` epochs of ``Wireframe100K`` (views 2-12) through one DataLoader with persistent
-    workers, timed from the first sample on (worker start-up excluded: a training run pays it
-    once): wall-clock rate, and CPU seconds of the main process and the workers over the same
-    window."""
+    workers, timed once every worker has delivered an item (worker start-up excluded: a training
+    run pays it once): wall-clock rate, and CPU seconds of the main process and the workers over
+    the same window. The other workers' items in flight at the start make the window's rate up to
+    one item per worker optimistic: small for samples, a few % for batches of 48 views."""
     import torch
 
     from wireframe100k.data import Wireframe100K
@@ -91,7 +92,8 @@ def loader(split: str, workers: int, masks: str, image_dtype: str, batch_views: 
                                      persistent_workers=workers > 0,
                                      prefetch_factor=4 if workers else None)
     it = iter(dl)
-    next(it)
+    for _ in range(max(1, workers)):  # one item from each worker: all of them are past start-up
+        next(it)
     pids = [w.pid for w in getattr(it, "_workers", [])]
     n, t0, c0 = 0, time.perf_counter(), time.process_time() + sum(map(_proc_cpu, pids))
     for epoch in range(epochs):
