@@ -123,6 +123,19 @@ def curve_points(curves: list[Curve], n: int) -> np.ndarray:
     return out
 
 
+def _pixel_rows(pix: list, curve_ids: np.ndarray) -> np.ndarray:
+    """(N, 4) int64 rows (v, q, y, x) of the views' curve pixels [(yx, ids)], in view order."""
+    out = np.empty((sum(len(i) for _, i in pix), 4), np.int64)
+    row = 0
+    for v, (yx, ids) in enumerate(pix):
+        rows = out[row:row + len(ids)]
+        rows[:, 0] = v
+        rows[:, 1] = np.searchsorted(curve_ids, ids)
+        rows[:, 2:] = yx
+        row += len(ids)
+    return out
+
+
 @dataclass
 class SamplePlan:
     """Everything of a sample but its per-view images, drawn and checked (``plan_sample``):
@@ -160,7 +173,7 @@ def plan_sample(model: ModelData, *, size: tuple[int, int] | None = None, augmen
     warps = [ViewWarp.plan(v.camera.width, v.camera.height, size, augment, rng) for v in model.views]
     wo, ho = warps[0].out
     pix = [w.pixels(v.yx, v.ids) for v, w in zip(model.views, warps)]
-    curve_ids = np.unique(np.concatenate([i for _, i in pix])).astype(np.int64)
+    curve_ids = np.flatnonzero(np.bincount(np.concatenate([i for _, i in pix]), minlength=1))  # ids are small ints
     by_id = model.curves.by_id()
     unknown = [int(i) for i in curve_ids if int(i) not in by_id]
     if unknown:
@@ -173,8 +186,7 @@ def plan_sample(model: ModelData, *, size: tuple[int, int] | None = None, augmen
         "w2c": np.stack([v.camera.w2c for v in model.views]),
         "curve_ids": curve_ids,
         "curve_types": np.array([CURVE_CLASS_IDS[c.type] for c in curves], np.int64),
-        "curve_pixels": np.concatenate([np.column_stack([np.full(len(i), v), np.searchsorted(curve_ids, i), yx])
-                                        for v, (yx, i) in enumerate(pix)]).astype(np.int64),
+        "curve_pixels": _pixel_rows(pix, curve_ids),
         "curve_points": curve_points(curves, n_curve_points),
         "curve_param_len": np.array([len(p) for p in params], np.int64),
     }
