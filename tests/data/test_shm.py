@@ -107,5 +107,16 @@ def test_pool_lends_a_block_again_only_when_it_is_free():
     assert pool.new_tensors(spec)._lease[1] is not block  # the main process holds it
     pool._flags[block.slot] = 0  # what the main process's finalizer does
     assert pool.new_tensors(spec)._lease[1] is block
-    big = pool.new_tensors({"x": ((100 << 20,), torch.uint8)})
-    assert big._lease is None and pool.stats["unpooled"] == 1  # over budget: a fresh block
+
+
+def test_pool_keeps_blocks_in_use_and_bounds_the_idle_ones():
+    mb = 1 << 20
+    pool = SharedBlockPool(max_bytes=40 * mb)
+    held = [pool.new_tensors({"x": ((16 * mb,), torch.uint8)}) for _ in range(4)]
+    assert len(pool._blocks) == 4  # 64 MB in use: over the budget, but needed
+    del held
+    bigger = pool.new_tensors({"x": ((20 * mb,), torch.uint8)})  # fits none of the idle 16 MB blocks
+    assert bigger._lease[1].nbytes == 20 * mb and len(pool._blocks) == 3  # 2 idle blocks = 32 MB kept
+    assert pool.new_tensors({"x": ((mb,), torch.uint8)})._lease[1].nbytes == 16 * mb  # reused
+    off = SharedBlockPool(max_bytes=0).new_tensors({"x": ((mb,), torch.uint8)})
+    assert off._lease is None and not off["x"].any()  # pooling disabled: a fresh block

@@ -18,7 +18,8 @@ A block is lent again only when nothing can still be reading it:
   the block is then retired from the pool, and lives as long as its holders, like any torch
   shared tensor.
 
-A sample that does not fit in the pool's budget gets a fresh, unpooled block (the torch default).
+Blocks in use are whatever the DataLoader keeps in flight (~5 per worker: being filled, queued,
+held by the training step); ``max_bytes`` bounds the idle ones kept for reuse.
 """
 
 from __future__ import annotations
@@ -33,10 +34,16 @@ import torch
 from torch.multiprocessing import get_sharing_strategy
 from torch.multiprocessing.reductions import fd_id, shared_cache
 
-DEFAULT_POOL_BYTES = 1 << 30  # per worker; ~5 blocks are lent at a time (queue, main, the one being built)
+DEFAULT_POOL_BYTES = 1 << 30  # idle blocks a worker keeps; ~5 are in use at a time (queue, main, being built)
 MIN_BLOCK_BYTES = 16 << 20
 _SLOTS = 4096  # one flag byte each; a retired block's slot is never lent again
 _ALIGN = 64
+
+
+def _block_size(nbytes: int) -> int:
+    """``nbytes`` rounded up to 1/8 of its power of two (at most 12.5 % spare), >= MIN_BLOCK_BYTES."""
+    granule = 1 << max(20, (nbytes - 1).bit_length() - 3)
+    return max(MIN_BLOCK_BYTES, -(-nbytes // granule) * granule)
 
 
 def _use_count(storage: torch.UntypedStorage) -> int:
@@ -69,7 +76,8 @@ class SharedSample(dict):
 
 class SharedBlockPool:
     """Shared-memory blocks of this process, lent one per ``SharedSample`` (see the module
-    docstring). ``max_bytes``: the budget of pooled blocks; 0 disables pooling."""
+    docstring). ``max_bytes``: how much of them may sit idle, kept for reuse (the blocks in use
+    are needed whatever it is); 0 disables pooling."""
 
     def __init__(self, max_bytes: int = DEFAULT_POOL_BYTES):
         self.max_bytes = int(max_bytes)
@@ -79,10 +87,6 @@ class SharedBlockPool:
         self._next_slot = 0
         self._lock = threading.Lock()  # the queue's feeder thread marks blocks sent
         self.stats = {"lent": 0, "reused": 0, "unpooled": 0, "retired": 0}
-
-    @property
-    def pooled_bytes(self) -> int:
-        return sum(b.nbytes for b in self._blocks)
 
     def _free(self, b: _Block) -> bool:
         if _use_count(b.storage) > 1 or self._flags[b.slot]:  # held here / in the main process
@@ -97,23 +101,22 @@ class SharedBlockPool:
         return True
 
     def _lend(self, nbytes: int) -> _Block | None:
+        if self.max_bytes <= 0 or self._next_slot >= _SLOTS:
+            return None
         with self._lock:
             free = [b for b in list(self._blocks) if self._free(b)]
             fits = [b for b in free if b.nbytes >= nbytes]
             if fits:
                 self.stats["reused"] += 1
-                return min(fits, key=lambda b: b.nbytes)
-            size = max(MIN_BLOCK_BYTES, 1 << (nbytes - 1).bit_length())
-            for b in sorted(free, key=lambda b: -b.nbytes):  # make room: drop idle blocks, largest first
-                if self.pooled_bytes + size <= self.max_bytes:
-                    break
-                self._blocks.remove(b)
-            if self.pooled_bytes + size > self.max_bytes or self._next_slot >= _SLOTS:
-                return None
-            b = _Block(size, self._next_slot)
-            self._next_slot += 1
-            self._blocks.append(b)
-            return b
+                block = min(fits, key=lambda b: b.nbytes)
+            else:  # blocks in use are needed whatever the budget; a new one joins them
+                block = _Block(_block_size(nbytes), self._next_slot)
+                self._next_slot += 1
+                self._blocks.append(block)
+            idle = sorted((b for b in free if b is not block), key=lambda b: b.nbytes)
+            while idle and sum(b.nbytes for b in idle) > self.max_bytes:  # the budget bounds idle blocks
+                self._blocks.remove(idle.pop())
+            return block
 
     def mark_sent(self, b: _Block) -> None:
         with self._lock:
