@@ -1,10 +1,9 @@
 """The shared-memory pool of DataLoader workers (``wireframe100k.data.shm``): blocks are reused once
 the main process drops a sample, and never while anything can still read them (samples held,
-tensors sent on their own by a custom collate, batches collated in the worker)."""
+tensors sent on their own by a custom collate, batches collated in the worker); the main process
+keeps its mappings, so a reused block arrives at the same address."""
 
 from __future__ import annotations
-
-import os
 
 import torch
 
@@ -30,8 +29,8 @@ def assert_same(a: dict, b: dict, where):
 
 
 def block_of(t: torch.Tensor) -> int:
-    """The inode of the shared-memory block behind a tensor received from a worker."""
-    return os.fstat(t.untyped_storage()._share_fd_cpu_()[0]).st_ino
+    """Where the block behind a tensor received from a worker is mapped in this process."""
+    return t.untyped_storage().data_ptr()
 
 
 def test_blocks_are_reused_once_the_main_process_drops_samples(built):
@@ -55,9 +54,9 @@ def test_held_samples_are_never_overwritten(built):
         assert_same(s, ref[s["model_id"]], s["model_id"])
 
 
-def test_tensors_sent_without_their_sample_retire_the_block(built):
-    """A collate that forwards views of the pooled block (no copy): the block is sent by torch
-    alone, so the pool must never lend it again."""
+def test_tensors_sent_without_their_sample_are_copies(built):
+    """A collate that forwards views of the pooled block (no copy): torch moves each such tensor
+    into fresh shared memory when it pickles it, so later reuse of the block cannot touch it."""
     ref = reference(built)
     dl = torch.utils.data.DataLoader(dataset(built), batch_size=2, num_workers=1,
                                      collate_fn=lambda b: [(s["model_id"], s["images"]) for s in b])
@@ -93,19 +92,18 @@ def test_pool_lends_a_block_again_only_when_it_is_free():
     s1 = pool.new_tensors(spec, zero={"a"})
     assert isinstance(s1, SharedSample) and s1._lease is not None
     s1["a"].fill_(7)
-    s2 = pool.new_tensors(spec, zero={"a"})
-    assert s2._lease[1] is not s1._lease[1]  # s1 still alive here
-    view = s1["a"][:10]
     block = s1._lease[1]
+    assert pool.new_tensors(spec)._lease[1] is not block  # s1 still alive here
+    view = s1["a"][:10]
     del s1
     assert pool.new_tensors(spec)._lease[1] is not block  # a view keeps it
     del view
     s3 = pool.new_tensors(spec, zero={"a"})
     assert s3._lease[1] is block and not s3["a"].any()  # reused, and zeroed where asked
-    pool.mark_sent(block)
+    pool._message(s3)  # sent to the main process, which has not released it yet
     del s3
-    assert pool.new_tensors(spec)._lease[1] is not block  # the main process holds it
-    pool._flags[block.slot] = 0  # what the main process's finalizer does
+    assert pool.new_tensors(spec)._lease[1] is not block
+    pool._released[block.slot] += 1  # what the main process's finalizer does
     assert pool.new_tensors(spec)._lease[1] is block
 
 
@@ -117,6 +115,7 @@ def test_pool_keeps_blocks_in_use_and_bounds_the_idle_ones():
     del held
     bigger = pool.new_tensors({"x": ((20 * mb,), torch.uint8)})  # fits none of the idle 16 MB blocks
     assert bigger._lease[1].nbytes == 20 * mb and len(pool._blocks) == 3  # 2 idle blocks = 32 MB kept
+    assert len(pool._dropped) == 2  # and the main process is told to unmap the 2 dropped
     assert pool.new_tensors({"x": ((mb,), torch.uint8)})._lease[1].nbytes == 16 * mb  # reused
     off = SharedBlockPool(max_bytes=0).new_tensors({"x": ((mb,), torch.uint8)})
     assert off._lease is None and not off["x"].any()  # pooling disabled: a fresh block

@@ -1,43 +1,46 @@
 """Reusable shared-memory blocks for the samples a DataLoader worker hands to the main process.
 
-Why: a worker's sample must live in shared memory to reach the main process without a copy, and a
-fresh shared block costs its first-touch page faults: ~0.45 ms per MB on the development VM, which
-is 2.4 ms for the 5 MB of float32 images, depth and mask of one 512 x 512 view, a quarter of the
-time it takes to decode it. A worker that reuses its blocks pays them once.
+Why: a fresh block of shared memory costs its first-touch page faults twice, once in the worker
+that writes it and once in the main process that reads it: ~0.45 ms per MB each on the development
+VM, i.e. 2.4 ms + 2.8 ms for the 5 MB of float32 images, depth and mask of one 512 x 512 view,
+more than half the time it takes to decode it. A worker that reuses its blocks, and a main process
+that keeps them mapped, pay that once.
 
-A ``SharedBlockPool`` (one per worker process, ``worker_pool()``) lends a block per sample or
-batch: ``new_tensors`` returns a ``SharedSample``, a dict whose tensors are views of one block.
-A block is lent again only when nothing can still be reading it:
+A ``SharedBlockPool`` (one per worker process, ``worker_pool()``) lends a block (a memfd mapping)
+per sample or batch: ``new_tensors`` returns a ``SharedSample``, a dict whose tensors are views of
+one fresh torch storage over the block. Sent to the main process (the DataLoader pickles it with
+``ForkingPickler``), the sample travels as the block's slot and the tensors' layout; the block's
+file descriptor goes along only the first time, and the main process keeps its mapping. There
+the tensors are views of a fresh storage over that mapping, and a finalizer on that storage counts
+the block released when the last of them dies. A block is lent again once every send of it has
+been released and its worker-side storage is dead. Two counters per slot, each written by one
+process only (``sent`` by the worker, ``released`` by the main process), need no locks.
 
-- no tensor of it is alive in the worker (the storage's use count);
-- the main process has dropped every tensor of it: sending a ``SharedSample`` (the DataLoader
-  pickles it with ``ForkingPickler``) raises the block's byte in a small shared ``flags`` tensor,
-  and the main process clears it from a finalizer on the storage it rebuilt;
-- it was not sent any other way: a tensor taken out of the sample and sent on its own (a custom
-  collate that does not copy) leaves the storage in torch's ``shared_cache`` with no flag raised;
-  the block is then retired from the pool, and lives as long as its holders, like any torch
-  shared tensor.
+A tensor taken out of the sample and pickled on its own (a custom collate that does not copy) is
+moved by torch into fresh shared memory first, as it does for any tensor not yet shared, so it can
+never alias a block that gets reused.
 
-Blocks in use are whatever the DataLoader keeps in flight (~5 per worker: being filled, queued,
-held by the training step); ``max_bytes`` bounds the idle ones kept for reuse.
+Linux only (``os.memfd_create``); elsewhere, or with ``max_bytes=0``, every sample gets a fresh
+torch shared block, the torch default.
 """
 
 from __future__ import annotations
 
 import math
+import mmap
 import multiprocessing.reduction
 import os
 import threading
 import weakref
 
+import numpy as np
 import torch
-from torch.multiprocessing import get_sharing_strategy
-from torch.multiprocessing.reductions import fd_id, shared_cache
 
 DEFAULT_POOL_BYTES = 1 << 30  # idle blocks a worker keeps; ~5 are in use at a time (queue, main, being built)
 MIN_BLOCK_BYTES = 16 << 20
-_SLOTS = 4096  # one flag byte each; a retired block's slot is never lent again
+_SLOTS = 4096  # blocks a pool may ever create; a dropped block's slot is not lent again
 _ALIGN = 64
+_POOLED = hasattr(os, "memfd_create")
 
 
 def _block_size(nbytes: int) -> int:
@@ -46,32 +49,31 @@ def _block_size(nbytes: int) -> int:
     return max(MIN_BLOCK_BYTES, -(-nbytes // granule) * granule)
 
 
-def _use_count(storage: torch.UntypedStorage) -> int:
-    return torch._C._storage_Use_Count(storage._cdata)
-
-
-def _cache_key(storage: torch.UntypedStorage):
-    """The key torch's ``reduce_storage`` files the storage under in ``shared_cache``."""
-    if get_sharing_strategy() == "file_system":
-        return storage._share_filename_cpu_()[1]
-    return fd_id(storage._share_fd_cpu_()[0])
+def _memfd(nbytes: int, name: str) -> tuple[int, mmap.mmap]:
+    fd = os.memfd_create(name, os.MFD_CLOEXEC)
+    os.ftruncate(fd, nbytes)
+    return fd, mmap.mmap(fd, nbytes)
 
 
 class _Block:
-    __slots__ = ("storage", "nbytes", "slot", "key", "fresh", "sent")
+    __slots__ = ("fd", "map", "nbytes", "slot", "fresh", "lent", "announced")
 
     def __init__(self, nbytes: int, slot: int):
-        self.storage = torch.UntypedStorage._new_shared(nbytes)
-        self.nbytes, self.slot, self.key = nbytes, slot, _cache_key(self.storage)
-        self.fresh = True   # never lent: still all zeros
-        self.sent = False   # sent as a SharedSample since it was last lent
+        self.fd, self.map = _memfd(nbytes, "wireframe100k-sample")
+        self.nbytes, self.slot = nbytes, slot
+        self.fresh = True       # never lent: still all zeros
+        self.lent = False       # a worker-side storage over it is alive
+        self.announced = False  # its fd went to the main process already
+
+    def close(self) -> None:
+        os.close(self.fd)  # the mapping lives on while a tensor of it does
 
 
 class SharedSample(dict):
-    """A sample (or batch) dict whose tensors are views of one pooled shared block. It behaves as
-    a plain dict; sent to another process it arrives as a plain dict."""
+    """A sample (or batch) dict whose tensors are views of one pooled block. It behaves as a plain
+    dict; sent to the main process it arrives as a plain dict."""
 
-    _lease: tuple["SharedBlockPool", _Block] | None = None
+    _lease: tuple["SharedBlockPool", _Block, dict] | None = None
 
 
 class SharedBlockPool:
@@ -80,31 +82,26 @@ class SharedBlockPool:
     are needed whatever it is); 0 disables pooling."""
 
     def __init__(self, max_bytes: int = DEFAULT_POOL_BYTES):
-        self.max_bytes = int(max_bytes)
-        self.flags = torch.zeros(_SLOTS, dtype=torch.uint8).share_memory_()
-        self._flags = self.flags.numpy()
+        self.max_bytes = int(max_bytes) if _POOLED else 0
+        self.token = int.from_bytes(os.urandom(8), "little")
+        self._counts_fd, self._counts_map = _memfd(2 * _SLOTS * 8, "wireframe100k-counts") if _POOLED else (-1, None)
+        counts = np.frombuffer(self._counts_map, np.int64) if _POOLED else np.zeros(2 * _SLOTS, np.int64)
+        self._sent, self._released = counts[:_SLOTS], counts[_SLOTS:]
+        self._counts_announced = False
         self._blocks: list[_Block] = []
+        self._dropped: list[int] = []  # slots the main process may unmap
         self._next_slot = 0
-        self._lock = threading.Lock()  # the queue's feeder thread marks blocks sent
-        self.stats = {"lent": 0, "reused": 0, "unpooled": 0, "retired": 0}
+        self._lock = threading.Lock()  # the queue's feeder thread sends while the worker lends
+        self.stats = {"lent": 0, "reused": 0, "unpooled": 0}
 
     def _free(self, b: _Block) -> bool:
-        if _use_count(b.storage) > 1 or self._flags[b.slot]:  # held here / in the main process
-            return False
-        if b.key in shared_cache:  # the storage was pickled since it was lent
-            if not b.sent:
-                self._blocks.remove(b)
-                self.stats["retired"] += 1
-                return False
-            shared_cache.pop(b.key, None)
-        b.sent = False
-        return True
+        return not b.lent and self._sent[b.slot] == self._released[b.slot]
 
     def _lend(self, nbytes: int) -> _Block | None:
         if self.max_bytes <= 0 or self._next_slot >= _SLOTS:
             return None
         with self._lock:
-            free = [b for b in list(self._blocks) if self._free(b)]
+            free = [b for b in self._blocks if self._free(b)]
             fits = [b for b in free if b.nbytes >= nbytes]
             if fits:
                 self.stats["reused"] += 1
@@ -115,38 +112,55 @@ class SharedBlockPool:
                 self._blocks.append(block)
             idle = sorted((b for b in free if b is not block), key=lambda b: b.nbytes)
             while idle and sum(b.nbytes for b in idle) > self.max_bytes:  # the budget bounds idle blocks
-                self._blocks.remove(idle.pop())
+                dropped = idle.pop()
+                self._blocks.remove(dropped)
+                dropped.close()
+                self._dropped.append(dropped.slot)
+            block.lent = True
             return block
 
-    def mark_sent(self, b: _Block) -> None:
-        with self._lock:
-            self._flags[b.slot] = 1
-            b.sent = True
+    def _returned(self, block: _Block) -> None:
+        block.lent = False
 
     def new_tensors(self, spec: dict[str, tuple[tuple[int, ...], torch.dtype]],
                     zero=()) -> SharedSample:
         """Tensors ``{key: (shape, dtype)}`` as views of one shared block, zero-filled for the keys
         in ``zero`` (the others are to be overwritten whole)."""
-        offsets, total = {}, 0
+        layout, total = {}, 0
         for k, (shape, dt) in spec.items():
-            offsets[k] = total
+            layout[k] = (total, tuple(shape), dt)
             total += -(-math.prod(shape) * dt.itemsize // _ALIGN) * _ALIGN  # every dtype's view stays aligned
         total = max(total, _ALIGN)
         block = self._lend(total)
         out = SharedSample()
         if block is None:
             self.stats["unpooled"] += 1
-            storage, fresh = torch.UntypedStorage._new_shared(total), True
+            base, fresh = torch.empty(0, dtype=torch.uint8).set_(torch.UntypedStorage._new_shared(total)), True
         else:
             self.stats["lent"] += 1
-            storage, fresh = block.storage, block.fresh
+            base, fresh = torch.frombuffer(block.map, dtype=torch.uint8, count=total), block.fresh
             block.fresh = False
-            out._lease = (self, block)
-        for k, (shape, dt) in spec.items():
-            out[k] = torch.empty(0, dtype=dt).set_(storage, offsets[k] // dt.itemsize, shape)
+            weakref.finalize(base.untyped_storage(), self._returned, block).atexit = False
+            out._lease = (self, block, layout)
+        for k, (offset, shape, dt) in layout.items():
+            out[k] = base[offset:offset + math.prod(shape) * dt.itemsize].view(dt).view(shape)
             if k in zero and not fresh:
                 out[k].zero_()
         return out
+
+    def _message(self, sample: SharedSample):
+        """What ``_reduce`` sends for a pooled sample: (token, pid, slot, nbytes, block fd or None,
+        counts fd or None, dropped slots, layout, the non-tensor items)."""
+        _, block, layout = sample._lease
+        with self._lock:
+            self._sent[block.slot] += 1
+            fd = None if block.announced else multiprocessing.reduction.DupFd(block.fd)
+            counts = None if self._counts_announced else multiprocessing.reduction.DupFd(self._counts_fd)
+            block.announced = self._counts_announced = True
+            dropped, self._dropped = self._dropped, []
+        spec = {k: (offset, shape, str(dt).removeprefix("torch.")) for k, (offset, shape, dt) in layout.items()}
+        extras = {k: v for k, v in sample.items() if k not in layout}
+        return (self.token, os.getpid(), block.slot, block.nbytes, fd, counts, dropped, spec, extras)
 
 
 _POOL: tuple[int, SharedBlockPool] | None = None
@@ -160,24 +174,68 @@ def worker_pool(max_bytes: int = DEFAULT_POOL_BYTES) -> SharedBlockPool:
     return _POOL[1]
 
 
-def _release(flags: torch.Tensor, slot: int) -> None:
-    flags[slot] = 0
+# --- the main process ---------------------------------------------------------------------------
+
+class _Mapped:
+    """The main process's mappings of one worker pool's blocks and counters."""
+
+    def __init__(self, pid: int):
+        self.pid, self.blocks, self.released = pid, {}, None
 
 
-def _receive(sample: dict, flags: torch.Tensor, slot: int) -> dict:
-    """Main process: the plain dict; the block is handed back when its storage dies."""
-    tensor = next(v for v in sample.values() if isinstance(v, torch.Tensor))
-    weakref.finalize(tensor.untyped_storage(), _release, flags, slot).atexit = False
-    return sample
+_MAPPED: dict[int, _Mapped] = {}
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        pass
+    return True
+
+
+def _map(dup, nbytes: int) -> mmap.mmap:
+    fd = dup.detach()
+    try:
+        return mmap.mmap(fd, nbytes)
+    finally:
+        os.close(fd)
+
+
+def _release(released: np.ndarray, slot: int) -> None:
+    released[slot] += 1
+
+
+def _receive(token, pid, slot, nbytes, fd, counts, dropped, spec, extras) -> dict:
+    """Main process: the sample as a plain dict of tensors over the (kept) mapping of its block."""
+    pool = _MAPPED.get(token)
+    if pool is None:  # a new worker: forget the mappings of workers that have exited
+        for t in [t for t, m in _MAPPED.items() if not _alive(m.pid)]:
+            del _MAPPED[t]
+        pool = _MAPPED[token] = _Mapped(pid)
+    if counts is not None:
+        pool.released = np.frombuffer(_map(counts, 2 * _SLOTS * 8), np.int64)[_SLOTS:]
+    for s in dropped:
+        pool.blocks.pop(s, None)
+    if fd is not None:
+        pool.blocks[slot] = _map(fd, nbytes)
+    total = max(offset + math.prod(shape) * getattr(torch, dt).itemsize for offset, shape, dt in spec.values())
+    base = torch.frombuffer(pool.blocks[slot], dtype=torch.uint8, count=total)
+    weakref.finalize(base.untyped_storage(), _release, pool.released, slot).atexit = False
+    out = {}
+    for k, (offset, shape, dt) in spec.items():
+        dtype = getattr(torch, dt)
+        out[k] = base[offset:offset + math.prod(shape) * dtype.itemsize].view(dtype).view(shape)
+    out.update(extras)
+    return out
 
 
 def _reduce(sample: SharedSample):
-    plain = dict(sample)
     if sample._lease is None:
-        return dict, (plain,)
-    pool, block = sample._lease
-    pool.mark_sent(block)
-    return _receive, (plain, pool.flags, block.slot)
+        return dict, (dict(sample),)
+    return _receive, sample._lease[0]._message(sample)
 
 
 multiprocessing.reduction.ForkingPickler.register(SharedSample, _reduce)
