@@ -119,3 +119,13 @@ def test_pool_keeps_blocks_in_use_and_bounds_the_idle_ones():
     assert pool.new_tensors({"x": ((mb,), torch.uint8)})._lease[1].nbytes == 16 * mb  # reused
     off = SharedBlockPool(max_bytes=0).new_tensors({"x": ((mb,), torch.uint8)})
     assert off._lease is None and not off["x"].any()  # pooling disabled: a fresh block
+
+
+def test_spawned_workers_share_blocks_the_same_way(built):
+    ref = reference(built)
+    dl = torch.utils.data.DataLoader(dataset(built), batch_size=None, num_workers=1,
+                                     multiprocessing_context="spawn")
+    got = {s["model_id"]: s for s in dl}
+    assert got.keys() == ref.keys()
+    for mid, s in got.items():
+        assert_same(s, ref[mid], mid)
