@@ -90,7 +90,7 @@ def loader(split: str, workers: int, masks: str, image_dtype: str, batch_views: 
                        batch_views=batch_views)
     dl = torch.utils.data.DataLoader(ds, batch_size=None, num_workers=workers,
                                      persistent_workers=workers > 0,
-                                     prefetch_factor=4 if workers else None)
+                                     prefetch_factor=2 if workers else None)
     it = iter(dl)
     for _ in range(max(1, workers)):  # one item from each worker: all of them are past start-up
         next(it)
@@ -111,7 +111,8 @@ def main() -> None:
     ap.add_argument("--models", type=int, default=12)
     ap.add_argument("--views", type=int, default=24, help="views per synthetic model")
     ap.add_argument("--size", type=int, default=512)
-    ap.add_argument("--epochs", type=int, default=3, help="epochs per DataLoader (persistent workers)")
+    ap.add_argument("--epochs", type=int, default=8,
+                    help="epochs per DataLoader (persistent workers; long enough for the pools to warm up)")
     ap.add_argument("--rounds", type=int, default=3,
                     help="interleaved repetitions; the best rate of each is reported (shared machines are noisy)")
     args = ap.parse_args()

@@ -63,9 +63,8 @@ class Wireframe100K(IterableDataset):
     ``batch_views``: yield ``collate``d batches of consecutive samples holding at most that many
     views together (the paper's 48 images per batch; a sample with more views is a batch of its
     own), packed inside the DataLoader workers, so the main process gets them without a copy.
-    ``shm_pool_bytes``: shared memory each DataLoader worker keeps for reuse (``data.shm``; 0: a
-    fresh block per sample). A worker's sample tensors are views of a pooled block: a custom
-    collate that keeps them must copy them (``torch.stack`` / ``cat`` do) or send them as they are.
+    ``shm_pool_bytes``: idle shared memory each DataLoader worker keeps for reuse (``data.shm``;
+    0: a fresh block per sample, the torch default).
     """
 
     def __init__(self, source, views=(2, 12), seed: int = 0, *, view_ids: Sequence[int] | None = None,
@@ -190,7 +189,7 @@ class Wireframe100K(IterableDataset):
         for group in pack_views(src, self.batch_views, count=lambda item: item[1].n_views):
             while group:  # a sample whose images fail to decode leaves, and the batch is laid out again
                 try:
-                    yield collate_plans([plan for _, plan in group])
+                    yield collate_plans([plan for _, plan in group], self.shm_pool_bytes)
                     break
                 except _SampleFailed as e:
                     url, _ = group.pop(e.index)
@@ -262,7 +261,7 @@ def _zero_outside(dst: torch.Tensor, shape) -> None:
             dst[(*map(slice, shape[:d]), slice(n, None))].zero_()
 
 
-def _new_batch(items: list[dict]) -> dict:
+def _new_batch(items: list[dict], pool_bytes: int = DEFAULT_POOL_BYTES) -> dict:
     """The batch tensors for samples of shapes ``items`` [{key: (shape, torch dtype)}], with the
     padding of ``view_ids``, ``curve_*`` ids, ``K`` and ``w2c`` filled in and the valid flags set;
     everything else is written by ``_batch_slot``."""
@@ -288,7 +287,7 @@ def _new_batch(items: list[dict]) -> dict:
             if k == "curve_params":
                 shape[1] = max(it[k][0][1] for it in items)
         spec[k] = ((B, *shape), dtype)
-    out = new_tensors(spec, zero={"view_valid", "curve_valid"})  # the rest is written or padded
+    out = new_tensors(spec, {"view_valid", "curve_valid"}, pool_bytes)  # the rest is written or padded
     for k, fill in _PAD.items():
         out[k].fill_(fill)
     for k in ("K", "w2c"):
@@ -337,12 +336,12 @@ def collate(samples: list[dict]) -> dict:
     return out
 
 
-def collate_plans(plans: list) -> dict:
+def collate_plans(plans: list, pool_bytes: int = DEFAULT_POOL_BYTES) -> dict:
     """``collate`` of the samples of ``samples.SamplePlan``s, each written straight into its place
-    in the batch (no per-sample arrays to copy from). Raises ``_SampleFailed`` naming the plan
-    whose images did not decode."""
+    in the batch (no per-sample arrays to copy from); ``pool_bytes`` as for ``new_tensors``.
+    Raises ``_SampleFailed`` naming the plan whose images did not decode."""
     items = [{k: (shape, _torch_dtype(dt)) for k, (shape, dt) in p.spec.items()} for p in plans]
-    out, row = _new_batch(items), 0
+    out, row = _new_batch(items, pool_bytes), 0
     for b, (plan, item) in enumerate(zip(plans, items)):
         slot = {k: t.numpy() for k, t in _batch_slot(out, b, row, item).items()}
         for k in ZEROED:
