@@ -12,7 +12,9 @@ worker (which gets a fresh copy of the dataset each epoch) needs no other state:
 3. shard tars read (``reader.iter_shard_members``); the sample's views are chosen from the
    member names, and only their members are read (local shards) or kept (streamed URLs);
 4. ``wds.shuffle`` over a small buffer of models (seeded by seed, epoch, rank, worker);
-5. decoding of the chosen views only, resize / augmentation, tensors.
+5. each sample planned (``samples.plan_sample``: augmentation draws, curve instances), then its
+   chosen views decoded, warped and written straight into its tensors (``fill_sample``), or with
+   ``batch_views`` into its place in a batch of consecutive samples (``collate_plans``).
 
 Randomness of a sample (its views, augmentation) comes from ``recipe.model_rng(seed, model_id,
 "data/epoch<E>")``: the same model gets the same views in an epoch however shards are spread over

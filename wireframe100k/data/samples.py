@@ -1,4 +1,9 @@
-"""One training / evaluation sample from a decoded model, in numpy (the torch dataset wraps it).
+"""One training / evaluation sample from a decoded model, in numpy.
+
+A sample is made in two steps, so that its arrays can live anywhere (fresh numpy arrays in
+``make_sample``; a pooled shared block, or its place in a batch, in the torch dataset):
+``plan_sample`` draws the augmentation and works out the curve instances and every small array,
+``fill_sample`` decodes the views straight into the output arrays.
 
 Arrays of a sample with V views of Ho x Wo pixels and Q curve instances (see ``make_sample``):
 
