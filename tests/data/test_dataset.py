@@ -12,7 +12,7 @@ import torch
 
 from wireframe100k import cameras, layout
 from wireframe100k.curves import CURVE_CLASS_IDS, curve_to_dict
-from wireframe100k.data import Augment, Wireframe100K, collate
+from wireframe100k.data import Augment, Wireframe100K, collate, dense_curve_masks
 from wireframe100k.data.samples import curve_from_params
 from wireframe100k.errors import DataError
 
@@ -243,6 +243,14 @@ def test_collate_pads_views_and_curves(built):
         dense = torch.zeros_like(s["curve_masks"])
         dense[tuple(s["curve_pixels"].T)] = True
         assert torch.equal(dense, s["curve_masks"])  # sparse and dense forms agree
+
+
+def test_dense_masks_built_from_a_sparse_batch_are_the_dense_batch(built):
+    kw = dict(views=(1, 4), seed=2, size=(24, 32), augment=Augment(scale=(1.3, 1.6)))
+    dense = collate(list(Wireframe100K(built["split"], **kw))[:4])
+    sparse = collate(list(Wireframe100K(built["split"], masks="sparse", **kw))[:4])
+    assert "curve_masks" not in sparse and dense["curve_masks"].any()
+    assert torch.equal(dense_curve_masks(sparse), dense["curve_masks"])
 
 
 @pytest.fixture

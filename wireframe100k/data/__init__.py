@@ -2,7 +2,8 @@
 
 - ``read_model``, ``iter_models``, ``list_model_ids`` (module ``reader``): numpy only, no torch;
   over a model folder, a folder of model folders, a shard tar or a split folder.
-- ``Wireframe100K`` and ``collate`` (module ``dataset``): the torch IterableDataset on webdataset.
+- ``Wireframe100K``, ``collate`` and ``dense_curve_masks`` (module ``dataset``): the torch
+  IterableDataset on webdataset.
   They are imported on first use, so ``import wireframe100k.data`` never imports torch.
 - ``Augment`` (module ``transforms``) and ``sample_points`` (module ``sampling``, curve-biased
   point sampling for losses; numpy or torch) import no torch either.
@@ -14,7 +15,7 @@ from .reader import ModelData, ViewData, decode_model, iter_models, list_model_i
 from .sampling import sample_points
 from .transforms import Augment
 
-_LAZY = {"Wireframe100K": "dataset", "collate": "dataset"}
+_LAZY = {"Wireframe100K": "dataset", "collate": "dataset", "dense_curve_masks": "dataset"}
 
 __all__ = ["Augment", "ModelData", "ViewData", "decode_model", "iter_models", "list_model_ids",
            "read_model", "sample_points", "shard_urls", *_LAZY]

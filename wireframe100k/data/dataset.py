@@ -338,6 +338,17 @@ def collate(samples: list[dict]) -> dict:
     return out
 
 
+def dense_curve_masks(batch: dict) -> torch.Tensor:
+    """The (B, V, Q, H, W) bool instance masks of a batch of ``masks="sparse"`` samples, built from
+    its ``curve_pixels`` on their device (after moving the batch to the GPU, this is a few kB
+    moved instead of V x Q x H x W bytes per sample)."""
+    (B, V), Q = batch["view_valid"].shape, batch["curve_valid"].shape[1]
+    H, W = batch["images"].shape[-2:]
+    out = torch.zeros((B, V, Q, H, W), dtype=torch.bool, device=batch["curve_pixels"].device)
+    out[tuple(batch["curve_pixels"].T)] = True
+    return out
+
+
 def collate_plans(plans: list, pool_bytes: int = DEFAULT_POOL_BYTES) -> dict:
     """``collate`` of the samples of ``samples.SamplePlan``s, each written straight into its place
     in the batch (no per-sample arrays to copy from); ``pool_bytes`` as for ``new_tensors``.

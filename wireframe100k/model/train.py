@@ -62,7 +62,13 @@ def lr_factor(step: int, cfg: TrainConfig) -> float:
 
 
 def to_device(batch: dict, device) -> dict:
-    return {k: v.to(device, non_blocking=True) if torch.is_tensor(v) else v for k, v in batch.items()}
+    """The batch on ``device``, with its dense ``curve_masks`` built there from ``curve_pixels``."""
+    from ..data import dense_curve_masks
+
+    out = {k: v.to(device, non_blocking=True) if torch.is_tensor(v) else v for k, v in batch.items()}
+    if "curve_masks" not in out:
+        out["curve_masks"] = dense_curve_masks(out)
+    return out
 
 
 def save_checkpoint(path: Path, state: dict) -> None:
@@ -171,7 +177,7 @@ def train(data, run, tcfg: TrainConfig, mcfg: ModelConfig, lcfg: LossConfig, dev
 
     run = Path(run)
     ds = Wireframe100K(str(data), views=tuple(tcfg.views), seed=tcfg.seed, size=tcfg.size, resample=True,
-                       batch_views=tcfg.batch_views)
+                       batch_views=tcfg.batch_views, masks="sparse")  # dense masks are built on the device
     ckpt_path = run / "checkpoints" / CHECKPOINT
     start = 0
     if ckpt_path.exists():
