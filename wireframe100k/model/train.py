@@ -62,10 +62,13 @@ def lr_factor(step: int, cfg: TrainConfig) -> float:
 
 
 def to_device(batch: dict, device) -> dict:
-    """The batch on ``device``, with its dense ``curve_masks`` built there from ``curve_pixels``."""
+    """The batch on ``device``, its uint8 images made float in [0, 1] and its dense
+    ``curve_masks`` built there (the loader moves a quarter of the image bytes and no masks)."""
     from ..data import dense_curve_masks
 
     out = {k: v.to(device, non_blocking=True) if torch.is_tensor(v) else v for k, v in batch.items()}
+    if out["images"].dtype == torch.uint8:
+        out["images"] = out["images"].float().mul_(1 / 255)
     if "curve_masks" not in out:
         out["curve_masks"] = dense_curve_masks(out)
     return out
@@ -177,7 +180,7 @@ def train(data, run, tcfg: TrainConfig, mcfg: ModelConfig, lcfg: LossConfig, dev
 
     run = Path(run)
     ds = Wireframe100K(str(data), views=tuple(tcfg.views), seed=tcfg.seed, size=tcfg.size, resample=True,
-                       batch_views=tcfg.batch_views, masks="sparse")  # dense masks are built on the device
+                       batch_views=tcfg.batch_views, masks="sparse", image_dtype="uint8")  # see to_device
     ckpt_path = run / "checkpoints" / CHECKPOINT
     start = 0
     if ckpt_path.exists():
