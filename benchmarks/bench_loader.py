@@ -129,8 +129,10 @@ def main() -> None:
             split = str(Path(tmp) / "split")
         urls = shard_urls(split)
         # (workers, masks, images, batch_views): samples in the main process, then the options
+        # the last two: what `wireframe100k train` uses (uint8 images and masks made on the GPU)
         configs = ([(w, m, "float32", None) for m in ("dense", "sparse") for w in (0, 1, 2)]
-                   + [(1, "sparse", "uint8", None), (1, "sparse", "float32", 48), (2, "sparse", "float32", 48)])
+                   + [(1, "sparse", "uint8", None), (1, "sparse", "float32", 48), (2, "sparse", "float32", 48),
+                      (1, "sparse", "uint8", 48), (2, "sparse", "uint8", 48)])
         runs: dict = {"ceiling": []}
         for r in range(args.rounds):
             runs["ceiling"].append(ceiling(urls))
