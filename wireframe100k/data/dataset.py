@@ -61,8 +61,8 @@ class Wireframe100K(IterableDataset):
     to move; divide on the GPU). ``curve_points``: P, points per curve. ``shuffle``: shard
     order and a buffer of ``shuffle_buffer`` models. ``resample``: draw shards with replacement
     (endless unless ``epoch_length`` items: samples, or batches with ``batch_views``). ``rank`` /
-    ``world_size``: this process's share (default from ``torch.distributed``). ``on_error``: "raise" or "skip" (warn and go on).
-    ``batch_views``: yield ``collate``d batches of consecutive samples holding at most that many
+    ``world_size``: this process's share (default from ``torch.distributed``). ``on_error``:
+    "raise" or "skip" (warn and go on). ``batch_views``: yield ``collate``d batches of consecutive samples holding at most that many
     views together (the paper's 48 images per batch; a sample with more views is a batch of its
     own), packed inside the DataLoader workers, so the main process gets them without a copy.
     ``shm_pool_bytes``: idle shared memory each DataLoader worker keeps for reuse (``data.shm``;
