@@ -117,6 +117,8 @@ def test_pool_keeps_blocks_in_use_and_bounds_the_idle_ones():
     assert bigger._lease[1].nbytes == 20 * mb and len(pool._blocks) == 3  # 2 idle blocks = 32 MB kept
     assert len(pool._dropped) == 2  # and the main process is told to unmap the 2 dropped
     assert pool.new_tensors({"x": ((mb,), torch.uint8)})._lease[1].nbytes == 16 * mb  # reused
+    spare = set(pool._dropped)
+    assert pool.new_tensors({"x": ((48 * mb,), torch.uint8)})._lease[1].slot in spare  # slots are recycled
     off = SharedBlockPool(max_bytes=0).new_tensors({"x": ((mb,), torch.uint8)})
     assert off._lease is None and not off["x"].any()  # pooling disabled: a fresh block
 

@@ -38,7 +38,7 @@ import torch
 
 DEFAULT_POOL_BYTES = 1 << 30  # idle blocks a worker keeps; ~5 are in use at a time (queue, main, being built)
 MIN_BLOCK_BYTES = 16 << 20
-_SLOTS = 4096  # blocks a pool may ever create; a dropped block's slot is not lent again
+_SLOTS = 4096  # blocks a pool may hold at once; a dropped block's slot goes to the next new one
 _ALIGN = 64
 _POOLED = hasattr(os, "memfd_create")
 
@@ -47,6 +47,21 @@ def _block_size(nbytes: int) -> int:
     """``nbytes`` rounded up to 1/8 of its power of two (at most 12.5 % spare), >= MIN_BLOCK_BYTES."""
     granule = 1 << max(20, (nbytes - 1).bit_length() - 3)
     return max(MIN_BLOCK_BYTES, -(-nbytes // granule) * granule)
+
+
+def _layout(spec: dict[str, tuple[tuple[int, ...], torch.dtype]]) -> tuple[dict, int]:
+    """{key: (byte offset, shape, dtype)} of ``spec`` packed in one block, and the bytes it takes."""
+    layout, total = {}, 0
+    for k, (shape, dt) in spec.items():
+        layout[k] = (total, tuple(shape), dt)
+        total += -(-math.prod(shape) * dt.itemsize // _ALIGN) * _ALIGN  # every dtype's view stays aligned
+    return layout, max(total, _ALIGN)
+
+
+def _views(base: torch.Tensor, layout: dict) -> dict[str, torch.Tensor]:
+    """The tensors of ``layout`` as views of the uint8 tensor ``base``."""
+    return {k: base[offset:offset + math.prod(shape) * dt.itemsize].view(dt).view(shape)
+            for k, (offset, shape, dt) in layout.items()}
 
 
 def _memfd(nbytes: int, name: str) -> tuple[int, mmap.mmap]:
@@ -73,7 +88,7 @@ class SharedSample(dict):
     """A sample (or batch) dict whose tensors are views of one pooled block. It behaves as a plain
     dict; sent to the main process it arrives as a plain dict."""
 
-    _lease: tuple["SharedBlockPool", _Block, dict] | None = None
+    _lease: tuple["SharedBlockPool", _Block, dict, int] | None = None  # pool, block, layout, bytes
 
 
 class SharedBlockPool:
@@ -89,33 +104,39 @@ class SharedBlockPool:
         self._sent, self._released = counts[:_SLOTS], counts[_SLOTS:]
         self._counts_announced = False
         self._blocks: list[_Block] = []
-        self._dropped: list[int] = []  # slots the main process may unmap
+        self._dropped: list[int] = []  # slots the main process is yet to be told to unmap
+        self._spare_slots: list[int] = []  # slots of dropped blocks (all their sends released)
         self._next_slot = 0
         self._lock = threading.Lock()  # the queue's feeder thread sends while the worker lends
-        self.stats = {"lent": 0, "reused": 0, "unpooled": 0}
 
     def _free(self, b: _Block) -> bool:
         return not b.lent and self._sent[b.slot] == self._released[b.slot]
 
     def _lend(self, nbytes: int) -> _Block | None:
-        if self.max_bytes <= 0 or self._next_slot >= _SLOTS:
+        if self.max_bytes <= 0:
             return None
         with self._lock:
             free = [b for b in self._blocks if self._free(b)]
             fits = [b for b in free if b.nbytes >= nbytes]
             if fits:
-                self.stats["reused"] += 1
                 block = min(fits, key=lambda b: b.nbytes)
-            else:  # blocks in use are needed whatever the budget; a new one joins them
-                block = _Block(_block_size(nbytes), self._next_slot)
-                self._next_slot += 1
+            elif self._spare_slots or self._next_slot < _SLOTS:
+                # blocks in use are needed whatever the budget; a new one joins them
+                if self._spare_slots:
+                    slot = self._spare_slots.pop()
+                else:
+                    slot, self._next_slot = self._next_slot, self._next_slot + 1
+                block = _Block(_block_size(nbytes), slot)
                 self._blocks.append(block)
+            else:
+                return None
             idle = sorted((b for b in free if b is not block), key=lambda b: b.nbytes)
             while idle and sum(b.nbytes for b in idle) > self.max_bytes:  # the budget bounds idle blocks
                 dropped = idle.pop()
                 self._blocks.remove(dropped)
                 dropped.close()
                 self._dropped.append(dropped.slot)
+                self._spare_slots.append(dropped.slot)
             block.lent = True
             return block
 
@@ -126,41 +147,34 @@ class SharedBlockPool:
                     zero=()) -> SharedSample:
         """Tensors ``{key: (shape, dtype)}`` as views of one shared block, zero-filled for the keys
         in ``zero`` (the others are to be overwritten whole)."""
-        layout, total = {}, 0
-        for k, (shape, dt) in spec.items():
-            layout[k] = (total, tuple(shape), dt)
-            total += -(-math.prod(shape) * dt.itemsize // _ALIGN) * _ALIGN  # every dtype's view stays aligned
-        total = max(total, _ALIGN)
+        layout, total = _layout(spec)
         block = self._lend(total)
-        out = SharedSample()
         if block is None:
-            self.stats["unpooled"] += 1
             base, fresh = torch.empty(0, dtype=torch.uint8).set_(torch.UntypedStorage._new_shared(total)), True
         else:
-            self.stats["lent"] += 1
             base, fresh = torch.frombuffer(block.map, dtype=torch.uint8, count=total), block.fresh
             block.fresh = False
             weakref.finalize(base.untyped_storage(), self._returned, block).atexit = False
-            out._lease = (self, block, layout)
-        for k, (offset, shape, dt) in layout.items():
-            out[k] = base[offset:offset + math.prod(shape) * dt.itemsize].view(dt).view(shape)
-            if k in zero and not fresh:
+        out = SharedSample(_views(base, layout))
+        if block is not None:
+            out._lease = (self, block, layout, total)
+        if not fresh:
+            for k in layout.keys() & set(zero):
                 out[k].zero_()
         return out
 
     def _message(self, sample: SharedSample):
-        """What ``_reduce`` sends for a pooled sample: (token, pid, slot, nbytes, block fd or None,
-        counts fd or None, dropped slots, layout, the non-tensor items)."""
-        _, block, layout = sample._lease
+        """What ``_reduce`` sends for a pooled sample: (token, pid, slot, block bytes, block fd or
+        None, counts fd or None, dropped slots, layout, bytes used, the non-tensor items)."""
+        _, block, layout, total = sample._lease
         with self._lock:
             self._sent[block.slot] += 1
             fd = None if block.announced else multiprocessing.reduction.DupFd(block.fd)
             counts = None if self._counts_announced else multiprocessing.reduction.DupFd(self._counts_fd)
             block.announced = self._counts_announced = True
             dropped, self._dropped = self._dropped, []
-        spec = {k: (offset, shape, str(dt).removeprefix("torch.")) for k, (offset, shape, dt) in layout.items()}
         extras = {k: v for k, v in sample.items() if k not in layout}
-        return (self.token, os.getpid(), block.slot, block.nbytes, fd, counts, dropped, spec, extras)
+        return (self.token, os.getpid(), block.slot, block.nbytes, fd, counts, dropped, layout, total, extras)
 
 
 _POOL: tuple[int, SharedBlockPool] | None = None
@@ -208,7 +222,7 @@ def _release(released: np.ndarray, slot: int) -> None:
     released[slot] += 1
 
 
-def _receive(token, pid, slot, nbytes, fd, counts, dropped, spec, extras) -> dict:
+def _receive(token, pid, slot, nbytes, fd, counts, dropped, layout, total, extras) -> dict:
     """Main process: the sample as a plain dict of tensors over the (kept) mapping of its block."""
     pool = _MAPPED.get(token)
     if pool is None:  # a new worker: forget the mappings of workers that have exited
@@ -221,15 +235,9 @@ def _receive(token, pid, slot, nbytes, fd, counts, dropped, spec, extras) -> dic
         pool.blocks.pop(s, None)
     if fd is not None:
         pool.blocks[slot] = _map(fd, nbytes)
-    total = max(offset + math.prod(shape) * getattr(torch, dt).itemsize for offset, shape, dt in spec.values())
     base = torch.frombuffer(pool.blocks[slot], dtype=torch.uint8, count=total)
     weakref.finalize(base.untyped_storage(), _release, pool.released, slot).atexit = False
-    out = {}
-    for k, (offset, shape, dt) in spec.items():
-        dtype = getattr(torch, dt)
-        out[k] = base[offset:offset + math.prod(shape) * dtype.itemsize].view(dtype).view(shape)
-    out.update(extras)
-    return out
+    return {**_views(base, layout), **extras}
 
 
 def _reduce(sample: SharedSample):
