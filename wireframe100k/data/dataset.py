@@ -129,7 +129,10 @@ class Wireframe100K(IterableDataset):
         rank, _ = self._node()
         return model_seed(self.seed, f"data/epoch{self.epoch}/rank{rank}/worker{info.id if info else 0}")
 
-    def _fail(self, err: DataError) -> None:
+    def _fail(self, err: DataError, url: str | None = None) -> None:
+        """Raise or warn (``on_error``); an error that names no file is said to be in shard ``url``."""
+        if url is not None and not err.path:
+            err = DataError(err.message, path=url)
         if self.on_error == "raise":
             raise err
         warnings.warn(f"skipping: {err}", stacklevel=3)
@@ -173,16 +176,15 @@ class Wireframe100K(IterableDataset):
                                        n_curve_points=self.curve_points, masks=self.masks,
                                        image_dtype=self.image_dtype)
             except DataError as e:
-                self._fail(e if e.path else DataError(e.message, path=url))
+                self._fail(e, url)
 
     def _samples(self, src):
         for url, plan in src:
-            torch_spec = {k: (shape, _torch_dtype(dt)) for k, (shape, dt) in plan.spec.items()}
-            out = new_tensors(torch_spec, set(ZEROED), self.shm_pool_bytes)
+            out = new_tensors(_torch_spec(plan), set(ZEROED), self.shm_pool_bytes)
             try:
                 fill_sample(plan, {k: t.numpy() for k, t in out.items()})
             except DataError as e:
-                self._fail(e if e.path else DataError(e.message, path=url))
+                self._fail(e, url)
                 continue
             out["model_id"] = plan.model_id
             yield out
@@ -195,7 +197,7 @@ class Wireframe100K(IterableDataset):
                     break
                 except _SampleFailed as e:
                     url, _ = group.pop(e.index)
-                    self._fail(e.error if e.error.path else DataError(e.error.message, path=url))
+                    self._fail(e.error, url)
 
     def pipeline(self) -> wds.DataPipeline:
         """The webdataset pipeline of the current epoch (what ``__iter__`` runs)."""
@@ -218,7 +220,7 @@ class Wireframe100K(IterableDataset):
         return iter(self.pipeline())
 
 
-def pack_views(samples, batch_views: int, count=lambda s: len(s["view_ids"])):
+def pack_views(samples, batch_views: int, count):
     """Group consecutive samples so that each group holds at most ``batch_views`` views (at least
     one sample, however many views it has; ``count(sample)`` gives its views): lists of samples."""
     group, n = [], 0
@@ -233,8 +235,9 @@ def pack_views(samples, batch_views: int, count=lambda s: len(s["view_ids"])):
         yield group
 
 
-def _torch_dtype(dtype) -> torch.dtype:
-    return torch.from_numpy(np.empty(0, dtype)).dtype
+def _torch_spec(plan) -> dict[str, tuple[tuple[int, ...], torch.dtype]]:
+    """A ``SamplePlan``'s {key: (shape, numpy dtype)} with torch dtypes."""
+    return {k: (shape, torch.from_numpy(np.empty(0, dt)).dtype) for k, (shape, dt) in plan.spec.items()}
 
 
 def new_tensors(spec: dict[str, tuple[tuple[int, ...], torch.dtype]], zero=(),
@@ -353,7 +356,7 @@ def collate_plans(plans: list, pool_bytes: int = DEFAULT_POOL_BYTES) -> dict:
     """``collate`` of the samples of ``samples.SamplePlan``s, each written straight into its place
     in the batch (no per-sample arrays to copy from); ``pool_bytes`` as for ``new_tensors``.
     Raises ``_SampleFailed`` naming the plan whose images did not decode."""
-    items = [{k: (shape, _torch_dtype(dt)) for k, (shape, dt) in p.spec.items()} for p in plans]
+    items = [_torch_spec(p) for p in plans]
     out, row = _new_batch(items, pool_bytes), 0
     for b, (plan, item) in enumerate(zip(plans, items)):
         slot = {k: t.numpy() for k, t in _batch_slot(out, b, row, item).items()}

@@ -82,11 +82,6 @@ def curve_from_params(curve_type: int, params, length: int | None = None, curve_
     raise ValueError(f"unknown curve type id {curve_type}")
 
 
-def arc_length_points(c: Curve, n: int) -> np.ndarray:
-    """``n`` points uniform by arc length from one end to the other, (n, 3) float64."""
-    return curve_points([c], n)[0]
-
-
 def _uniform_by_length(pts: np.ndarray, t: np.ndarray, n: int) -> np.ndarray:
     """Parameters of ``n`` points uniform by chord length along the tabulated ``pts`` (K, 3) at ``t``."""
     s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
