@@ -1,6 +1,8 @@
 """Loader throughput: views/s of ``Wireframe100K`` through a DataLoader with 1 and 2 worker
 processes, beside the ceiling: decoding the same files with OpenCV (PNG) and OpenEXR alone in a
-plain loop on one core. Prints one JSON object.
+plain loop on one core. The loader decodes its PNGs with Wuffs where ``pywuffs`` is installed
+(``layout.decode_png``), faster than OpenCV, so the loop is also timed with the loader's own
+decoders: the fraction of that one is what the loader's own work costs. Prints one JSON object.
 
     .venv/bin/python benchmarks/bench_loader.py                 # synthetic 512x512 build
     .venv/bin/python benchmarks/bench_loader.py --data out/bench-512   # a real split folder
@@ -46,11 +48,25 @@ def make_build(out: Path, models: int, views: int, size: int, per_shard: int) ->
             "models": models, "views_per_model": views, "size": [size, size], "shards": len(infos)}
 
 
-def ceiling(urls: list[str]) -> dict:
-    """Reading the shards and decoding each view's rgb/fg PNG (cv2.imdecode) and depth EXR
-    (OpenEXR) in a plain loop, nothing else: {views, wall, cpu} (seconds)."""
+def ceiling(urls: list[str], decoders: str) -> dict:
+    """Reading the shards and decoding each view's rgb/fg PNG and depth EXR in a plain loop,
+    nothing else: {views, wall, cpu} (seconds). ``decoders``: "opencv" (cv2.imdecode and
+    OpenEXR: the issue's ceiling) or "loader" (``layout.decode_png`` / ``decode_depth_exr``, the
+    loader's own decoders, Wuffs for the PNGs where installed: what the loader adds to them)."""
     import OpenEXR
 
+    from wireframe100k import layout
+
+    def opencv_png(data: bytes, channels: int) -> np.ndarray:
+        flag = cv2.IMREAD_COLOR_RGB if channels == 3 else cv2.IMREAD_GRAYSCALE
+        return cv2.imdecode(np.frombuffer(data, np.uint8), flag)
+
+    def opencv_exr(data: bytes) -> np.ndarray:
+        with OpenEXR.File(io.BytesIO(data)) as f:
+            return f.channels()["Z"].pixels
+
+    png, exr = {"opencv": (opencv_png, opencv_exr),
+                "loader": (layout.decode_png, layout.decode_depth_exr)}[decoders]
     n = 0
     t0, c0 = time.perf_counter(), time.process_time()
     for url in urls:
@@ -59,13 +75,12 @@ def ceiling(urls: list[str]) -> dict:
                 name = info.name
                 data = tar.extractfile(info).read()
                 if name.endswith(".rgb.png"):
-                    cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR_RGB)
+                    png(data, 3)
                     n += 1
                 elif name.endswith(".fg.png"):
-                    cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_GRAYSCALE)
+                    png(data, 1)
                 elif name.endswith(".depth.exr"):
-                    with OpenEXR.File(io.BytesIO(data)) as f:
-                        f.channels()["Z"].pixels
+                    exr(data)
     return {"views": n, "wall": time.perf_counter() - t0, "cpu": time.process_time() - c0}
 
 
@@ -105,6 +120,14 @@ def loader(split: str, workers: int, masks: str, image_dtype: str, batch_views: 
     return {"views": n, "wall": wall, "cpu": cpu}
 
 
+def _has_wuffs() -> bool:
+    try:
+        import pywuffs  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--data", help="a split folder (manifest.json); default: a synthetic build")
@@ -133,19 +156,27 @@ def main() -> None:
         configs = ([(w, m, "float32", None) for m in ("dense", "sparse") for w in (0, 1, 2)]
                    + [(1, "sparse", "uint8", None), (1, "sparse", "float32", 48), (2, "sparse", "float32", 48),
                       (1, "sparse", "uint8", 48), (2, "sparse", "uint8", 48)])
-        runs: dict = {"ceiling": []}
+        ceilings = ("opencv", "loader")
+        runs: dict = {c: [] for c in ceilings}
         for r in range(args.rounds):
-            runs["ceiling"].append(ceiling(urls))
+            for c in ceilings:
+                runs[c].append(ceiling(urls, c))
             for c in configs:
                 runs.setdefault(c, []).append(loader(split, *c, epochs=args.epochs))
-        ceil_wall = max(x["views"] / x["wall"] for x in runs["ceiling"])
-        ceil_cpu = max(x["views"] / x["cpu"] for x in runs["ceiling"])
+        best = {c: (max(x["views"] / x["wall"] for x in runs[c]), max(x["views"] / x["cpu"] for x in runs[c]))
+                for c in ceilings}
+        ceil_cpu, own_cpu = best["opencv"][1], best["loader"][1]
         result = {"build": build, "cpu_count": os.cpu_count(), "load_average": os.getloadavg(),
                   "rounds": args.rounds,
                   "note": "best of the rounds; loader rates from the first sample on, persistent "
                           "workers; views_per_cpu_s = views per CPU-second of the main process and "
                           "the workers together (robust to other load on the machine)",
-                  "ceiling_1core": {"views_per_s": round(ceil_wall, 1), "views_per_cpu_s": round(ceil_cpu, 1)},
+                  "ceiling_1core": {"views_per_s": round(best["opencv"][0], 1), "views_per_cpu_s": round(ceil_cpu, 1),
+                                    "decoders": "cv2.imdecode + OpenEXR (the issue's ceiling)"},
+                  "own_decoders_1core": {"views_per_s": round(best["loader"][0], 1),
+                                         "views_per_cpu_s": round(own_cpu, 1),
+                                         "decoders": "layout.decode_png (Wuffs where installed) + OpenEXR"},
+                  "png_decoder": "wuffs" if _has_wuffs() else "opencv",
                   "loader": []}
         for c in configs:
             w, m, dt, bv = c
@@ -154,7 +185,8 @@ def main() -> None:
             result["loader"].append({
                 "workers": w, "masks": m, "images": dt, "batch_views": bv, "views_per_s": round(wall, 1),
                 "views_per_s_per_worker": round(wall / max(1, w), 1),
-                "views_per_cpu_s": round(cpu, 1), "fraction_of_ceiling_per_cpu_s": round(cpu / ceil_cpu, 3)})
+                "views_per_cpu_s": round(cpu, 1), "fraction_of_ceiling_per_cpu_s": round(cpu / ceil_cpu, 3),
+                "fraction_of_own_decoders_per_cpu_s": round(cpu / own_cpu, 3)})
         one = {f'{x["masks"]}/{x["images"]}' + (f'/batches of {x["batch_views"]}' if x["batch_views"] else ""): x
                for x in result["loader"] if x["workers"] == 1}
         result["goals"] = {

@@ -14,6 +14,7 @@ import io
 import json
 import os
 import tempfile
+import threading
 import zipfile
 from pathlib import Path
 
@@ -71,12 +72,70 @@ def encode_png(img: np.ndarray) -> bytes:
 
 
 def decode_png(data: bytes, channels: int) -> np.ndarray:
-    """Decode PNG bytes into (H, W) for ``channels=1`` or (H, W, 3) RGB for ``channels=3``."""
+    """Decode PNG bytes into (H, W) uint8 for ``channels=1`` or (H, W, 3) uint8 RGB for ``channels=3``.
+
+    The PNGs this builder writes (8-bit grey or RGB, no transparency) are decoded by Wuffs when
+    ``pywuffs`` is installed: about 1.3x faster than OpenCV on a 512x512 render, the same pixels,
+    checksums verified. Every other PNG, or every PNG without ``pywuffs``, goes to OpenCV, whose
+    conversions (16-bit, palette, alpha, colour to grey) stay the reference.
+    """
+    if _wuffs_can_decode(data, channels):
+        decoder = _wuffs_decoder(channels)
+        if decoder is not None:
+            res = decoder.decode(data)
+            if res.error_message:
+                raise LayoutError(f"not a decodable PNG ({res.error_message})")
+            return res.pixbuf.reshape(res.pixbuf.shape[:2]) if channels == 1 else res.pixbuf
     flag = cv2.IMREAD_GRAYSCALE if channels == 1 else cv2.IMREAD_COLOR_RGB  # decoded as RGB, no swap
     img = cv2.imdecode(np.frombuffer(data, np.uint8), flag)
     if img is None:
         raise LayoutError("not a decodable PNG")
     return img
+
+
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+_WUFFS = threading.local()  # one decoder per thread and pixel format: a decoder is not shared state
+
+
+def _wuffs_can_decode(data: bytes, channels: int) -> bool:
+    """Whether ``data`` is a PNG of the kind this builder writes for ``channels``: 8-bit, grey
+    (colour type 0) for 1 channel or RGB (2) for 3, and no ``tRNS`` chunk before the pixels."""
+    if data[:8] != _PNG_SIGNATURE or data[12:16] != b"IHDR" or len(data) < 33:
+        return False
+    if data[24] != 8 or data[25] != (0 if channels == 1 else 2):
+        return False
+    pos = 33  # chunks before the first IDAT: length (4), type (4), data, CRC (4)
+    while pos + 8 <= len(data):
+        kind = data[pos + 4:pos + 8]
+        if kind == b"IDAT":
+            return True
+        if kind == b"tRNS":
+            return False
+        pos += 12 + int.from_bytes(data[pos:pos + 4], "big")
+    return False
+
+
+def _wuffs_decoder(channels: int):
+    """This thread's Wuffs PNG decoder for grey or RGB output, None without ``pywuffs``."""
+    decoders = getattr(_WUFFS, "decoders", None)
+    if decoders is None:
+        try:
+            from pywuffs import ImageDecoderQuirks, ImageDecoderType, PixelFormat
+            from pywuffs.aux import ImageDecoder, ImageDecoderConfig
+        except ImportError:
+            decoders = {}
+        else:
+            decoders = {}
+            for n, fmt in ((1, PixelFormat.Y), (3, PixelFormat.RGB)):
+                config = ImageDecoderConfig()
+                config.enabled_decoders = [ImageDecoderType.PNG]
+                config.pixel_format = fmt
+                # Wuffs skips the zlib and chunk checksums by default; a flipped bit would then
+                # decode to wrong pixels in silence (about 2 in 3 single-byte flips do).
+                config.quirks = {ImageDecoderQuirks.IGNORE_CHECKSUM: 0}
+                decoders[n] = ImageDecoder(config)
+        _WUFFS.decoders = decoders
+    return decoders.get(channels)
 
 
 def encode_depth_exr(depth: np.ndarray) -> bytes:
