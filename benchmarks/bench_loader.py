@@ -20,6 +20,7 @@ ceiling's views per CPU-second.
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import io
 import json
 import os
@@ -120,14 +121,6 @@ def loader(split: str, workers: int, masks: str, image_dtype: str, batch_views: 
     return {"views": n, "wall": wall, "cpu": cpu}
 
 
-def _has_wuffs() -> bool:
-    try:
-        import pywuffs  # noqa: F401
-    except ImportError:
-        return False
-    return True
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--data", help="a split folder (manifest.json); default: a synthetic build")
@@ -176,7 +169,7 @@ def main() -> None:
                   "own_decoders_1core": {"views_per_s": round(best["loader"][0], 1),
                                          "views_per_cpu_s": round(own_cpu, 1),
                                          "decoders": "layout.decode_png (Wuffs where installed) + OpenEXR"},
-                  "png_decoder": "wuffs" if _has_wuffs() else "opencv",
+                  "png_decoder": "wuffs" if importlib.util.find_spec("pywuffs") else "opencv",
                   "loader": []}
         for c in configs:
             w, m, dt, bv = c
