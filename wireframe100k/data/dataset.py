@@ -42,7 +42,7 @@ from ..errors import DataError
 from ..recipe import model_rng, model_seed
 from .reader import decode_model, iter_shard_members, member_views, shard_urls, view_of
 from .samples import ZEROED, choose_views, fill_sample, plan_sample
-from .shm import DEFAULT_POOL_BYTES, worker_pool
+from .shm import DEFAULT_POOL_BYTES, worker_pool, zero_fill
 from .transforms import Augment
 
 ON_ERROR = ("raise", "skip")
@@ -263,7 +263,7 @@ def _zero_outside(dst: torch.Tensor, shape) -> None:
     holds old data, and zeroing the whole batch would cost as much as filling it)."""
     for d, n in enumerate(shape):
         if n < dst.shape[d]:
-            dst[(*map(slice, shape[:d]), slice(n, None))].zero_()
+            zero_fill(dst[(*map(slice, shape[:d]), slice(n, None))])
 
 
 def _new_batch(items: list[dict], pool_bytes: int = DEFAULT_POOL_BYTES) -> dict:

@@ -64,6 +64,13 @@ def _views(base: torch.Tensor, layout: dict) -> dict[str, torch.Tensor]:
             for k, (offset, shape, dt) in layout.items()}
 
 
+def zero_fill(t: torch.Tensor) -> None:
+    """Zero a CPU tensor in place through numpy: numpy's memset runs ~4x faster here than torch's
+    fill kernel does for bool (27 vs 7 GB/s on the development VM), and dense curve masks are
+    most of a sample's bytes."""
+    t.numpy()[...] = 0
+
+
 def _memfd(nbytes: int, name: str) -> tuple[int, mmap.mmap]:
     fd = os.memfd_create(name, os.MFD_CLOEXEC)
     os.ftruncate(fd, nbytes)
@@ -160,7 +167,7 @@ class SharedBlockPool:
             out._lease = (self, block, layout, total)
         if not fresh:
             for k in layout.keys() & set(zero):
-                out[k].zero_()
+                zero_fill(out[k])
         return out
 
     def _message(self, sample: SharedSample):
