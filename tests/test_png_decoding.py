@@ -4,6 +4,7 @@ The two decoders must agree pixel for pixel, and a corrupt PNG must fail on eith
 checksums unless told not to, and then decodes most flipped bytes to wrong pixels in silence.
 """
 
+import zlib
 from concurrent.futures import ThreadPoolExecutor
 
 import cv2
@@ -46,6 +47,22 @@ def test_the_builders_pngs_go_to_wuffs_and_decode_to_what_was_written(pngs):
         assert np.array_equal(img, opencv(data, channels))
 
 
+def interlaced_png(img: np.ndarray) -> bytes:
+    """An Adam7-interlaced 8-bit RGB PNG of ``img`` (OpenCV writes none): each pass a sub-image,
+    its rows unfiltered."""
+    def chunk(kind: bytes, body: bytes) -> bytes:
+        return len(body).to_bytes(4, "big") + kind + body + zlib.crc32(kind + body).to_bytes(4, "big")
+
+    h, w = img.shape[:2]
+    raw = b"".join(b"\0" + row.tobytes()
+                   for x0, y0, dx, dy in ((0, 0, 8, 8), (4, 0, 8, 8), (0, 4, 4, 8), (2, 0, 4, 4),
+                                          (0, 2, 2, 4), (1, 0, 2, 2), (0, 1, 1, 2))
+                   for row in img[y0::dy, x0::dx] if row.size)
+    ihdr = w.to_bytes(4, "big") + h.to_bytes(4, "big") + bytes([8, 2, 0, 0, 1])
+    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", zlib.compress(raw))
+            + chunk(b"IEND", b""))
+
+
 def test_other_pngs_go_to_opencv_and_decode_as_opencv_does():
     rng = np.random.default_rng(8)
     img = render_like(rng, 24, 32)
@@ -58,10 +75,12 @@ def test_other_pngs_go_to_opencv_and_decode_as_opencv_does():
         "RGBA": (enc(np.dstack([img, np.full(img.shape[:2], 128, np.uint8)])), 3),
         "RGB read as grey": (layout.encode_png(img), 1),
         "grey read as RGB": (layout.encode_png(img[..., 0]), 3),
+        "interlaced": (interlaced_png(img), 3),
     }
     for what, (data, channels) in others.items():
         assert not layout._wuffs_can_decode(data, channels), what
         assert np.array_equal(layout.decode_png(data, channels), opencv(data, channels)), what
+    assert np.array_equal(layout.decode_png(others["interlaced"][0], 3), img)
 
 
 def test_every_flipped_byte_and_a_truncation_fail_with_a_layout_error(pngs):

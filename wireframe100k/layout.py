@@ -99,10 +99,11 @@ _WUFFS = threading.local()  # one decoder per thread and pixel format: a decoder
 
 def _wuffs_can_decode(data: bytes, channels: int) -> bool:
     """Whether ``data`` is a PNG of the kind this builder writes for ``channels``: 8-bit, grey
-    (colour type 0) for 1 channel or RGB (2) for 3, and no ``tRNS`` chunk before the pixels."""
+    (colour type 0) for 1 channel or RGB (2) for 3, not interlaced, and no ``tRNS`` chunk before
+    the pixels."""
     if data[:8] != _PNG_SIGNATURE or data[12:16] != b"IHDR" or len(data) < 33:
         return False
-    if data[24] != 8 or data[25] != (0 if channels == 1 else 2):
+    if data[24] != 8 or data[25] != (0 if channels == 1 else 2) or data[28] != 0:
         return False
     pos = 33  # chunks before the first IDAT: length (4), type (4), data, CRC (4)
     while pos + 8 <= len(data):
