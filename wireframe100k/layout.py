@@ -75,7 +75,7 @@ def decode_png(data: bytes, channels: int) -> np.ndarray:
     """Decode PNG bytes into (H, W) uint8 for ``channels=1`` or (H, W, 3) uint8 RGB for ``channels=3``.
 
     The PNGs this builder writes (8-bit grey or RGB, no transparency) are decoded by Wuffs when
-    ``pywuffs`` is installed: about 1.3x faster than OpenCV on a 512x512 render, the same pixels,
+    ``pywuffs`` is installed: about 1.25x faster than OpenCV on a 512x512 render, the same pixels,
     checksums verified. Every other PNG, or every PNG without ``pywuffs``, goes to OpenCV, whose
     conversions (16-bit, palette, alpha, colour to grey) stay the reference.
     """
