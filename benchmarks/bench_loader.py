@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
-import io
 import json
 import os
 import tarfile
@@ -29,7 +28,6 @@ import tempfile
 import time
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 
@@ -50,24 +48,14 @@ def make_build(out: Path, models: int, views: int, size: int, per_shard: int) ->
 
 
 def ceiling(urls: list[str], decoders: str) -> dict:
-    """Reading the shards and decoding each view's rgb/fg PNG and depth EXR in a plain loop,
-    nothing else: {views, wall, cpu} (seconds). ``decoders``: "opencv" (cv2.imdecode and
-    OpenEXR: the issue's ceiling) or "loader" (``layout.decode_png`` / ``decode_depth_exr``, the
-    loader's own decoders, Wuffs for the PNGs where installed: what the loader adds to them)."""
-    import OpenEXR
-
+    """Reading the shards and decoding each view's rgb/fg PNG and depth EXR (OpenEXR,
+    ``layout.decode_depth_exr``) in a plain loop, nothing else: {views, wall, cpu} (seconds).
+    ``decoders`` names the PNG decoder: "opencv" (``layout.decode_png_opencv``, cv2.imdecode: the
+    issue's ceiling) or "loader" (``layout.decode_png``, the loader's own: Wuffs where installed;
+    what the loader adds to its decoding shows against this one)."""
     from wireframe100k import layout
 
-    def opencv_png(data: bytes, channels: int) -> np.ndarray:
-        flag = cv2.IMREAD_COLOR_RGB if channels == 3 else cv2.IMREAD_GRAYSCALE
-        return cv2.imdecode(np.frombuffer(data, np.uint8), flag)
-
-    def opencv_exr(data: bytes) -> np.ndarray:
-        with OpenEXR.File(io.BytesIO(data)) as f:
-            return f.channels()["Z"].pixels
-
-    png, exr = {"opencv": (opencv_png, opencv_exr),
-                "loader": (layout.decode_png, layout.decode_depth_exr)}[decoders]
+    png = {"opencv": layout.decode_png_opencv, "loader": layout.decode_png}[decoders]
     n = 0
     t0, c0 = time.perf_counter(), time.process_time()
     for url in urls:
@@ -81,7 +69,7 @@ def ceiling(urls: list[str], decoders: str) -> dict:
                 elif name.endswith(".fg.png"):
                     png(data, 1)
                 elif name.endswith(".depth.exr"):
-                    exr(data)
+                    layout.decode_depth_exr(data)
     return {"views": n, "wall": time.perf_counter() - t0, "cpu": time.process_time() - c0}
 
 

@@ -79,13 +79,17 @@ def decode_png(data: bytes, channels: int) -> np.ndarray:
     checksums verified. Every other PNG, or every PNG without ``pywuffs``, goes to OpenCV, whose
     conversions (16-bit, palette, alpha, colour to grey) stay the reference.
     """
-    if _wuffs_can_decode(data, channels):
-        decoder = _wuffs_decoder(channels)
-        if decoder is not None:
-            res = decoder.decode(data)
-            if res.error_message:
-                raise LayoutError(f"not a decodable PNG ({res.error_message})")
-            return res.pixbuf.reshape(res.pixbuf.shape[:2]) if channels == 1 else res.pixbuf
+    decoder = _wuffs_decoder(channels)
+    if decoder is None or not _wuffs_can_decode(data, channels):
+        return decode_png_opencv(data, channels)
+    res = decoder.decode(data)
+    if res.error_message:
+        raise LayoutError(f"not a decodable PNG ({res.error_message})")
+    return res.pixbuf.reshape(res.pixbuf.shape[:2]) if channels == 1 else res.pixbuf
+
+
+def decode_png_opencv(data: bytes, channels: int) -> np.ndarray:
+    """``decode_png`` by OpenCV alone: the reference decoder (and the loader benchmark's ceiling)."""
     flag = cv2.IMREAD_GRAYSCALE if channels == 1 else cv2.IMREAD_COLOR_RGB  # decoded as RGB, no swap
     img = cv2.imdecode(np.frombuffer(data, np.uint8), flag)
     if img is None:
@@ -94,7 +98,7 @@ def decode_png(data: bytes, channels: int) -> np.ndarray:
 
 
 _PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
-_WUFFS = threading.local()  # one decoder per thread and pixel format: a decoder is not shared state
+_WUFFS = threading.local()  # one decoder per thread and pixel format: a decoder must not be shared
 
 
 def _wuffs_can_decode(data: bytes, channels: int) -> bool:

@@ -71,5 +71,5 @@ def cmd_eval(args) -> int:
         print(f"{len(extra)} predicted model(s) not in GT, ignored: {', '.join(extra[:10])}", file=sys.stderr)
     if args.json_out:
         write_json(Path(args.json_out), {"settings": settings.to_dict(), "models": rows, "mean": mean,
-                                          "missing": missing, "extra": extra})
+                                         "missing": missing, "extra": extra})
     return 0
