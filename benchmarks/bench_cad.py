@@ -19,7 +19,7 @@ import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-ABC_SAMPLE = REPO.parent / "shared" / "fixtures" / "abc" / "00000050"
+ABC_SAMPLE = REPO / "tests" / "fixtures" / "abc" / "00000050"
 TARGET_TOTAL_S = 1.0
 
 

@@ -11,7 +11,7 @@ decoders: the fraction of that one is what the loader's own work costs. Prints o
     .venv/bin/wireframe100k build recipes/bench-512.yaml --out out/bench-512
 
 Without ``--data`` the build is synthetic (``wireframe100k.data.synthetic`` model folders packed
-into shards with ``build.shards.write_shard``): same files and codecs as a real build, but the
+into shards with ``split.shards.write_shard``): same files and codecs as a real build, but the
 images are analytic noise, so their PNGs are larger than renders'; the output says so.
 Goals: >= 100 views per CPU-second (main process and workers together) and >= 80 % of the
 ceiling's views per CPU-second.
@@ -32,7 +32,7 @@ import numpy as np
 
 
 def make_build(out: Path, models: int, views: int, size: int, per_shard: int) -> dict:
-    from wireframe100k.build.shards import write_shard
+    from wireframe100k.split.shards import write_shard
     from wireframe100k.data.synthetic import write_synthetic_model
 
     rng = np.random.default_rng(0)

@@ -1,4 +1,4 @@
-"""Shared fixtures. The real ABC sample lives in ../shared/fixtures beside the checkout."""
+"""Shared fixtures. The real ABC sample lives in tests/fixtures/abc (see its README for its source)."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
-SHARED = REPO.parent / "shared"
-ABC_SAMPLE = SHARED / "fixtures" / "abc" / "00000050"
+FIXTURES = Path(__file__).resolve().parent / "fixtures"
+ABC_SAMPLE = FIXTURES / "abc" / "00000050"
 
 
 @pytest.fixture(scope="session")

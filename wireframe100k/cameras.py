@@ -1,4 +1,4 @@
-"""Pinhole cameras in the OpenCV convention (DATASET.md section 1), plain numpy.
+"""Pinhole cameras in the OpenCV convention (docs/format.md section 1), plain numpy.
 
 - ``K`` is 3x3 in pixels; pixel centres are at integer coordinates, so the centre of a W x H
   image is ((W - 1) / 2, (H - 1) / 2) and the image spans [-0.5, W - 0.5] x [-0.5, H - 0.5].

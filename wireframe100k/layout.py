@@ -1,4 +1,4 @@
-"""The files of one model (DATASET.md section 3): names, and byte-deterministic readers/writers.
+"""The files of one model (docs/format.md section 3): names, and byte-deterministic readers/writers.
 
 Every writer is atomic (a temporary name in the same folder, then ``os.replace``) so a crash never
 leaves a half-written file under a final name, and deterministic (same arrays, same bytes: no

@@ -1,4 +1,4 @@
-"""Recipes (DATASET.md section 5): the whole description of a split, and the one place for defaults.
+"""Recipes (docs/format.md section 5): the whole description of a split, and the one place for defaults.
 
 A recipe is YAML validated by the pydantic models below. Every stage takes the section it needs
 (``recipe.cad``, ``recipe.render``, ``recipe.cameras``, ...), so a default lives here and nowhere
@@ -54,7 +54,7 @@ class SourceConfig(_Section):
 
 
 class CadConfig(_Section):
-    """B-rep reading, normalisation (DATASET.md section 1) and triangulation."""
+    """B-rep reading, normalisation (docs/format.md section 1) and triangulation."""
 
     object_size: float = Field(default=1.0, gt=0, description="largest bbox side in the world, m")
     bezier_tolerance: float = Field(default=1e-4, gt=0, description="fraction of object size")

@@ -1,5 +1,5 @@
 """A small split built for the loader tests: synthetic model folders written with the layout
-writers (masks are real projections of the curves), packed with ``build.shards.write_shard``,
+writers (masks are real projections of the curves), packed with ``split.shards.write_shard``,
 and a ``manifest.json``."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ import json
 import numpy as np
 import pytest
 
-from wireframe100k.build.shards import write_shard
+from wireframe100k.split.shards import write_shard
 from wireframe100k.data.synthetic import write_synthetic_model
 
 N_MODELS, N_VIEWS, PER_SHARD = 10, 5, 2

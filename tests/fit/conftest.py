@@ -27,7 +27,7 @@ def clean_fit(scene):
 
 
 def write_model_folder(model, folder) -> None:
-    """An unpacked model folder (DATASET.md section 3) of an in-memory ``ModelData``."""
+    """An unpacked model folder (docs/format.md section 3) of an in-memory ``ModelData``."""
     folder.mkdir(parents=True, exist_ok=True)
     model.curves.save(folder / layout.CURVES_FILE)
     layout.write_json(folder / layout.SCENE_FILE, model.scene)

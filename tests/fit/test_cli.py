@@ -96,7 +96,7 @@ def test_bad_inputs_are_one_line_errors(scene, model_dir, tmp_path, capsys):
 @pytest.mark.slow
 def test_eval_against_a_split_and_only_visible_curves(scene, model_dir, tmp_path):
     """GT as a packed split (shard + manifest), and GT curves restricted to those the masks show."""
-    from wireframe100k.build.shards import write_shard
+    from wireframe100k.split.shards import write_shard
 
     split = tmp_path / "split"
     info = write_shard(str(split), 0, [(scene.model_id, model_dir)])

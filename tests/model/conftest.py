@@ -1,5 +1,5 @@
 """A tiny split for the model's CLI tests: the data helper's synthetic model folders (real layout
-files, masks projected from the curves) packed with ``build.shards.write_shard``."""
+files, masks projected from the curves) packed with ``split.shards.write_shard``."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from wireframe100k.build.shards import write_shard
+from wireframe100k.split.shards import write_shard
 from wireframe100k.data.synthetic import write_synthetic_model
 
 N_MODELS, N_VIEWS = 2, 3

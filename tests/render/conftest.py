@@ -13,7 +13,7 @@ from wireframe100k.recipe import Recipe
 
 
 def normalised(mesh: trimesh.Trimesh, size: float = 1.0) -> trimesh.Trimesh:
-    """``mesh`` in the world frame of DATASET.md s.1: largest side ``size``, box centre on the Z
+    """``mesh`` in the world frame of docs/format.md section 1: largest side ``size``, box centre on the Z
     axis, bottom on z = 0."""
     mesh = mesh.copy()
     lo, hi = mesh.bounds

@@ -1,4 +1,4 @@
-"""The rendered passes agree with mesh.ply, K and w2c alone (DATASET.md s.1): the object silhouette
+"""The rendered passes agree with mesh.ply, K and w2c alone (docs/format.md section 1): the object silhouette
 from a numpy z-buffer matches ``fg``, depth back-projects onto the mesh surface (camera z, not ray
 length) and onto the ground, and no pixel blends two surfaces. Sampled and explicit cameras."""
 

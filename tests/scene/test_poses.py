@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from wireframe100k.build.export import unit_cube_c2w
+from wireframe100k.split.export import unit_cube_c2w
 from wireframe100k.cameras import Camera, look_at, project, w2c_to_c2w_opengl
 from wireframe100k.errors import RecipeError
 from wireframe100k.recipe import CameraConfig

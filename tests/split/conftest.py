@@ -36,7 +36,7 @@ def member_hashes(split: Path, suffixes=None) -> dict[str, str]:
     return out
 
 
-# What DATASET.md s.4 promises to be byte-identical on a rebuild.
+# What docs/format.md section 4 promises to be byte-identical on a rebuild.
 DETERMINISTIC = ("curves.json", "scene.json", "curves.npz", "view.json")
 
 

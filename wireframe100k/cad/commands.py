@@ -9,7 +9,7 @@ from pathlib import Path
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "curves", help="extract a model's curves (STEP, ABC features YAML, or procedural:<seed>)",
-        description="Read one CAD model, normalise it (DATASET.md section 1) and write its curves.json.")
+        description="Read one CAD model, normalise it (docs/format.md section 1) and write its curves.json.")
     p.add_argument("input", metavar="INPUT",
                    help="a .step/.stp file, an ABC features .yml (with --mesh), or procedural:<seed>")
     p.add_argument("--out", required=True, type=Path, help="curves.json to write")

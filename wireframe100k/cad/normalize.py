@@ -1,4 +1,4 @@
-"""The CAD -> world normalisation of DATASET.md section 1 (numpy only).
+"""The CAD -> world normalisation of docs/format.md section 1 (numpy only).
 
 One uniform scale ``s`` makes the largest side of the model's bounding box equal ``object_size``;
 a translation ``t`` puts the box centre on the Z axis and the box bottom at z = 0:

@@ -1,4 +1,4 @@
-"""``curves.json`` (DATASET.md section 2): (de)serialisation with validation.
+"""``curves.json`` (docs/format.md section 2): (de)serialisation with validation.
 
 Validation errors are ``CurveSchemaError`` and name the curve (index and id) and the field, so a
 user who hand-edits or generates a file sees exactly what is wrong.
@@ -109,7 +109,7 @@ def _r(x) -> Any:
 
 
 def curve_to_dict(c: Curve) -> dict:
-    """The JSON dict of one curve (DATASET.md section 2)."""
+    """The JSON dict of one curve (docs/format.md section 2)."""
     d: dict[str, Any] = {"id": int(c.id), "type": c.type}
     if isinstance(c, Line):
         d.update(p0=_r(c.p0), p1=_r(c.p1))
@@ -129,7 +129,7 @@ class CurvesDocument:
     """A model's curves with their provenance: the content of one ``curves.json``.
 
     ``normalization`` holds ``scale``, ``translation`` and ``object_size`` so that
-    p_world = scale * p_cad + translation (DATASET.md section 1).
+    p_world = scale * p_cad + translation (docs/format.md section 1).
     ``sharp_source`` says where the ``sharp`` flags came from ("geometry" or "abc_features").
     """
 

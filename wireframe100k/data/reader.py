@@ -1,4 +1,4 @@
-"""Torch-free reader of Wireframe-100K models (DATASET.md sections 3 and 4), numpy only.
+"""Torch-free reader of Wireframe-100K models (docs/format.md sections 3 and 4), numpy only.
 
 A *source* is any of:
 
@@ -249,7 +249,7 @@ def iter_shard_members(url: str, select: Callable[[str, list[str]], Iterable[str
 
     ``select(model_id, files)`` names the files of a model to read (default all). A local shard
     is read by seeking, so unselected members are never read; any other fsspec URL is streamed.
-    Members of one model must be consecutive (as ``build.shards.write_shard`` writes them). A
+    Members of one model must be consecutive (as ``split.shards.write_shard`` writes them). A
     truncated or unreadable tar raises ``DataError`` naming the shard and the member where it
     breaks, after yielding the models before the damage.
     """
@@ -328,7 +328,7 @@ class _NotPlainUstar(Exception):
 
 
 def _scan_ustar(f, url: str):
-    """Headers of a plain USTAR tar (what ``build.shards`` writes) read by seeking from header to
+    """Headers of a plain USTAR tar (what ``split.shards`` writes) read by seeking from header to
     header: ([(name, data offset, data size)], offset of the end-of-archive blocks or None,
     DataError or None). tarfile parses ~15 fields per header in Python; this reads 4, ~10x faster,
     which matters when a sample reads 7 of 24 views."""

@@ -1,4 +1,4 @@
-"""Synthetic model folders in the exact on-disk layout (DATASET.md section 3), for the loader's
+"""Synthetic model folders in the exact on-disk layout (docs/format.md section 3), for the loader's
 tests and benchmark. Not a renderer: the geometry is analytic and cheap, but every file is written
 with the ``wireframe100k.layout`` writers and the curve masks are real projections of the curves.
 
@@ -70,7 +70,7 @@ def curve_pixels(doc: CurvesDocument, cam: Camera, width_px: float = 2.0) -> tup
 
 def write_synthetic_model(model_dir, model_id: str, rng: np.random.Generator, n_views: int = 4,
                           width: int = 64, height: int = 48, width_px: float = 2.0) -> CurvesDocument:
-    """Write one synthetic model folder (every file of DATASET.md section 3); returns its curves."""
+    """Write one synthetic model folder (every file of docs/format.md section 3); returns its curves."""
     d = Path(model_dir)
     d.mkdir(parents=True, exist_ok=True)
     doc = synthetic_curves(model_id)

@@ -2,7 +2,7 @@
 view and its intrinsics. numpy / OpenCV only.
 
 A view is mapped by a scale and an integer shift, with pixel centres at integer coordinates
-(DATASET.md section 1): ``x' = sx * (x + 0.5) - 0.5 - x0`` and ``y' = sy * (y + 0.5) - 0.5 - y0``,
+(docs/format.md section 1): ``x' = sx * (x + 0.5) - 0.5 - x0`` and ``y' = sy * (y + 0.5) - 0.5 - y0``,
 where ``sx = Wr / W`` for the integer width ``Wr`` the image is resized to (so OpenCV's resize, which
 uses the same centre convention, implements it exactly), and ``x0`` is the crop's left edge in the
 resized image (negative: the image is padded). The intrinsics become ``K' = A K`` with

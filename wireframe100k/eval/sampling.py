@@ -1,6 +1,6 @@
 """The evaluation frame and the point samples of a curve set (numpy only).
 
-Evaluation frame (DATASET.md section 1, the ABC-NEF convention): the ground-truth model's bounding
+Evaluation frame (docs/format.md section 1, the ABC-NEF convention): the ground-truth model's bounding
 box scaled so its largest side is 1 and centred at (0.5, 0.5, 0.5); "1 mm" is 1e-3 in this frame.
 The box is the bounding box of *all* the ground-truth curves (every B-rep edge, not only the
 evaluated sharp ones): for a B-rep it equals the shape's box except where a face bulges beyond its

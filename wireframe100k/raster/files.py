@@ -1,4 +1,4 @@
-"""The masks stage on one model folder (DATASET.md section 3): read ``curves.json`` and each view's
+"""The masks stage on one model folder (docs/format.md section 3): read ``curves.json`` and each view's
 ``vNNN.depth.exr`` and ``vNNN.view.json``, write ``vNNN.curves.npz`` and add ``visible`` to
 ``vNNN.view.json``. Every write is atomic and byte-deterministic (``wireframe100k.layout``)."""
 

@@ -1,4 +1,4 @@
-"""Occlusion-aware instance masks of a model's 3D curves in one view (DATASET.md section 3).
+"""Occlusion-aware instance masks of a model's 3D curves in one view (docs/format.md section 3).
 
 Pipeline for one view (all curves at once, numpy):
 

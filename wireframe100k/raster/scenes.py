@@ -2,7 +2,7 @@
 (boxes, a plate with a through hole, a cylinder, a step), their exact curves, ground-truth
 visibility by ray casting against the triangles in world space (Moller-Trumbore, independent of
 the z-buffer and its depth test), and model folders "rendered" with the z-buffer (depth, a shaded
-RGB, fg, cameras) in the layout of DATASET.md section 3, ready for the masks stage."""
+RGB, fg, cameras) in the layout of docs/format.md section 3, ready for the masks stage."""
 
 from __future__ import annotations
 

@@ -1,6 +1,6 @@
 """A numpy z-buffer: camera-z depth and face ids of a triangle mesh, one sample per pixel centre.
 
-Same sampling as the renderer's one-sample depth pass (DATASET.md section 1): pixel (x, y) is the
+Same sampling as the renderer's one-sample depth pass (docs/format.md section 1): pixel (x, y) is the
 point (x, y) of the OpenCV image plane (pixel centres at integer coordinates), its depth is the camera
 z of the nearest surface on the ray through it, 0 where no triangle covers it.
 

@@ -348,7 +348,7 @@ def add_camera():
 
 def set_view(cam, view: dict) -> None:
     """Place ``cam`` and set the render size for one view dict (``K``, ``w2c``, ``width``,
-    ``height``; DATASET.md s.1), so the render matches our K and w2c exactly."""
+    ``height``; docs/format.md section 1), so the render matches our K and w2c exactly."""
     render = bpy.context.scene.render
     W, H = int(view["width"]), int(view["height"])
     p = blender_camera_params(view["K"], W, H)

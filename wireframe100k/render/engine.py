@@ -3,7 +3,7 @@ every view by moving the camera, with Cycles' persistent data on so the scene is
 
 Each view is one Cycles render written as a multilayer EXR (Combined, Depth, Object Index) to a
 scratch folder, from which RGB, depth and the object mask are written in the layout of
-DATASET.md section 3 (atomically, by ``wireframe100k.layout``). ``scene.json`` is written last.
+format.md section 3 (atomically, by ``wireframe100k.layout``). ``scene.json`` is written last.
 """
 
 from __future__ import annotations

@@ -226,7 +226,7 @@ class RenderWorker:
 
     def render(self, mesh_path, scene: dict, out_dir, assets_dir=None) -> dict:
         """Render every view of ``scene`` (``wireframe100k.scene.sample_scene``) of the mesh file
-        ``mesh_path`` into ``out_dir`` (DATASET.md section 3: ``vNNN.rgb.png``, ``.depth.exr``,
+        ``mesh_path`` into ``out_dir`` (docs/format.md section 3: ``vNNN.rgb.png``, ``.depth.exr``,
         ``.fg.png``, ``.view.json`` and ``scene.json``). ``assets_dir`` overrides the scene's
         asset cache folder. Returns timings in seconds (``scene_build``, ``cycles``,
         ``cycles_sync``, ``cycles_render``, ``write``, ``total``) and ``views``, ``device``,

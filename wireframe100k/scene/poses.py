@@ -1,5 +1,5 @@
 """Camera poses and intrinsics of a model's views: sampled around the object, or read from a
-NeRF / Blender ``transforms.json``. Plain numpy; cameras in the OpenCV convention (DATASET.md s.1).
+NeRF / Blender ``transforms.json``. Plain numpy; cameras in the OpenCV convention (docs/format.md section 1).
 """
 
 from __future__ import annotations

@@ -48,7 +48,7 @@ def register(sub) -> None:
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=cmd_build)
 
-    p = sub.add_parser("render", help="build one model into an unpacked folder (all files of DATASET.md s.3)")
+    p = sub.add_parser("render", help="build one model into an unpacked folder (all files of docs/format.md section 3)")
     p.add_argument("input", help="a STEP file, an ABC features YAML (with --mesh), or procedural:<seed>")
     p.add_argument("--out", required=True, help="model folder to write")
     p.add_argument("--mesh", help="the OBJ/STL mesh of an ABC features YAML")

@@ -1,4 +1,4 @@
-"""Shards (DATASET.md section 4): deterministic POSIX tars of model folders, written atomically.
+"""Shards (docs/format.md section 4): deterministic POSIX tars of model folders, written atomically.
 
 A member is ``<model_id>.<file>`` (e.g. ``00000050.v003.rgb.png``), so webdataset's key is the
 model id. Tar headers carry no time, owner or mode that varies, so the same files give the same

@@ -1,6 +1,6 @@
 """One model through every stage: source, curves, scene, render, masks, QA.
 
-The result is an unpacked model folder (DATASET.md section 3). A failure at any stage is caught
+The result is an unpacked model folder (docs/format.md section 3). A failure at any stage is caught
 here and returned as a ``ModelFailure`` naming the stage, so a build goes on with the next model.
 Stage timings are returned for the manifest.
 """

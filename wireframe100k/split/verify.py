@@ -1,7 +1,7 @@
 """``wireframe100k verify DIR``: check a split end to end and report every problem found.
 
 Checks: each shard's size and sha256 against the manifest; that each shard holds exactly the
-manifest's models and each model all its files (DATASET.md section 3); that every file parses;
+manifest's models and each model all its files (docs/format.md section 3); that every file parses;
 that image, depth, mask and camera sizes agree; that every curve id in a mask exists in
 ``curves.json`` and the ``visible`` counts match the mask; no temporary files left; then the label
 QA over every model.
