@@ -22,9 +22,9 @@ import tempfile
 import time
 from pathlib import Path
 
+from wireframe100k.recipe import load_recipe
 from wireframe100k.split.builder import build_split
 from wireframe100k.split.executors import LocalExecutor, RayExecutor
-from wireframe100k.recipe import load_recipe
 
 DETERMINISTIC = ("curves.json", "scene.json", "curves.npz", "view.json")
 

@@ -32,8 +32,8 @@ import numpy as np
 
 
 def make_build(out: Path, models: int, views: int, size: int, per_shard: int) -> dict:
-    from wireframe100k.split.shards import write_shard
     from wireframe100k.data.synthetic import write_synthetic_model
+    from wireframe100k.split.shards import write_shard
 
     rng = np.random.default_rng(0)
     ids = [f"syn-{i:04d}" for i in range(models)]
@@ -139,7 +139,7 @@ def main() -> None:
                       (1, "sparse", "uint8", 48), (2, "sparse", "uint8", 48)])
         ceilings = ("opencv", "loader")
         runs: dict = {c: [] for c in ceilings}
-        for r in range(args.rounds):
+        for _ in range(args.rounds):
             for c in ceilings:
                 runs[c].append(ceiling(urls, c))
             for c in configs:

@@ -54,7 +54,8 @@ def hundred_curve_scene():
         curves.append(Ellipse(id=k + i, center=[x, y, 0.15], normal=[0, 0, 1.0], major=[1.0, 0, 0], a=0.07, b=0.07))
     for i, (x, y) in enumerate([(-0.15, -0.15), (0.1, 0.2)]):
         z = 0.25 if i == 0 else 0.15
-        seg = np.array([[[x - 0.08, y - 0.1, z], [x + 0.1, y - 0.05, z], [x - 0.1, y + 0.05, z], [x + 0.08, y + 0.1, z]]])
+        seg = np.array([[[x - 0.08, y - 0.1, z], [x + 0.1, y - 0.05, z],
+                         [x - 0.1, y + 0.05, z], [x + 0.08, y + 0.1, z]]])
         curves.append(BezierChain(id=k + 2 + i, segments=seg))
     return scenes.merge(*meshes), curves
 

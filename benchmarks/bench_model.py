@@ -83,7 +83,8 @@ def main(argv=None) -> dict:
     model.eval()
     fwd_ms = timed(forward)
     result = {
-        "device": str(dev), "device_name": torch.cuda.get_device_name(dev) if dev.type == "cuda" else platform.processor(),
+        "device": str(dev),
+        "device_name": torch.cuda.get_device_name(dev) if dev.type == "cuda" else platform.processor(),
         "threads": torch.get_num_threads(), "views": args.views, "size": args.size, "curves": args.curves,
         "queries": args.queries, "encoder": args.encoder, "amp": amp,
         "params": sum(p.numel() for p in model.parameters()),

@@ -1,6 +1,5 @@
 """Shared numpy modules: cameras, the per-model file layout, recipes and per-model seeding."""
 
-import math
 
 import numpy as np
 import pytest

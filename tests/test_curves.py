@@ -6,8 +6,16 @@ import math
 import numpy as np
 import pytest
 
-from wireframe100k.curves import (BezierChain, CurvesDocument, CurveSchemaError, Ellipse, Line,
-                                  curve_from_dict, curve_to_dict, sample_curves)
+from wireframe100k.curves import (
+    BezierChain,
+    CurveSchemaError,
+    CurvesDocument,
+    Ellipse,
+    Line,
+    curve_from_dict,
+    curve_to_dict,
+    sample_curves,
+)
 
 
 def _rot(axis, angle):

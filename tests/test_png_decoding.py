@@ -38,7 +38,9 @@ def pngs():
 
 
 def test_the_builders_pngs_go_to_wuffs_and_decode_to_what_was_written(pngs):
-    assert layout._wuffs_decoder(3) is not None, "pywuffs is in requirements.txt: is it installed?"
+    # The fast extra: `make` installs it only where a C++ compiler exists (pywuffs has no wheels).
+    pytest.importorskip("pywuffs", reason="the optional fast PNG decoder (pywuffs) is not installed")
+    assert layout._wuffs_decoder(3) is not None
     for data, channels, written in pngs:
         assert layout._wuffs_can_decode(data, channels)
         img = layout.decode_png(data, channels)
@@ -105,6 +107,16 @@ def test_decoding_from_threads_at_once(pngs):
 
 
 def test_without_pywuffs_opencv_decodes_the_same(pngs, monkeypatch):
-    monkeypatch.setattr(layout, "_wuffs_decoder", lambda channels: None)  # as where it is not installed
+    import sys
+    import threading
+
+    # As on a machine without a compiler: importing pywuffs fails, in a thread with no decoder yet.
+    monkeypatch.setitem(sys.modules, "pywuffs", None)
+    monkeypatch.setitem(sys.modules, "pywuffs.aux", None)
+    monkeypatch.setattr(layout, "_WUFFS", threading.local())
+    assert layout._wuffs_decoder(3) is None
     for data, channels, written in pngs:
         assert np.array_equal(layout.decode_png(data, channels), written)
+    for data, channels, _ in pngs:  # corrupt input still fails with the layout's own error
+        with pytest.raises(LayoutError):
+            layout.decode_png(data[: len(data) // 2], channels)

@@ -139,7 +139,7 @@ class Camera:
                 "width": int(self.width), "height": int(self.height)}
 
     @classmethod
-    def from_dict(cls, d: dict) -> "Camera":
+    def from_dict(cls, d: dict) -> Camera:
         K, w2c = np.asarray(d["K"], dtype=np.float64), np.asarray(d["w2c"], dtype=np.float64)
         if K.shape != (3, 3) or w2c.shape != (4, 4):
             raise ValueError(f"camera: K must be 3x3 and w2c 4x4, got {K.shape} and {w2c.shape}")

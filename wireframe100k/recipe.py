@@ -12,7 +12,7 @@ from __future__ import annotations
 import hashlib
 import json
 from pathlib import Path
-from typing import Literal, Optional
+from typing import Literal
 
 import numpy as np
 import yaml
@@ -39,12 +39,12 @@ class SourceConfig(_Section):
     """
 
     kind: Literal["procedural", "step_dir", "abc"] = "procedural"
-    path: Optional[str] = None
+    path: str | None = None
     count: int = Field(default=8, ge=1)
     first_seed: int = Field(default=0, ge=0)
     chunks: list[str] = Field(default_factory=list)
-    ids_file: Optional[str] = Field(default=None, description="a text file of model ids, one a line")
-    limit: Optional[int] = Field(default=None, ge=1, description="at most this many models")
+    ids_file: str | None = Field(default=None, description="a text file of model ids, one a line")
+    limit: int | None = Field(default=None, ge=1, description="at most this many models")
 
     @model_validator(mode="after")
     def _needs_path(self):
@@ -80,7 +80,7 @@ class CameraConfig(_Section):
     roll_deg: tuple[float, float] = _range(0.0, 0.0)
     fov_deg: tuple[float, float] = Field(default=(40.0, 40.0), description="horizontal FOV range")
     stratified_azimuth: bool = True
-    transforms_file: Optional[str] = Field(default=None, description="explicit NeRF transforms.json")
+    transforms_file: str | None = Field(default=None, description="explicit NeRF transforms.json")
     transforms_frame: Literal["world", "unit_cube"] = Field(
         default="world", description="frame of transforms_file's poses: the world frame, or the "
         "ABC-NEF unit cube (box scaled to largest side 1, centred at 0.5) as 'export nerf' writes")
@@ -148,7 +148,7 @@ class GroundConfig(_Section):
 
 
 class AssetsConfig(_Section):
-    cache_dir: Optional[str] = Field(default=None, description="downloaded HDRIs and textures")
+    cache_dir: str | None = Field(default=None, description="downloaded HDRIs and textures")
     split: Literal["train", "val", "test"] = "train"
     required: list[str] = Field(default_factory=list, description="asset names that must be present")
     val_fraction: float = Field(default=0.1, ge=0, le=1, description="share of assets held out for val "
@@ -215,7 +215,7 @@ class Recipe(_Section):
         """sha256 of the canonical JSON of the validated recipe (defaults filled in)."""
         return hashlib.sha256(self.canonical_json().encode()).hexdigest()
 
-    def with_overrides(self, **sections) -> "Recipe":
+    def with_overrides(self, **sections) -> Recipe:
         """A copy with some fields of some sections replaced: ``with_overrides(views={"count": 4})``."""
         data = self.model_dump()
         for key, value in sections.items():

@@ -73,7 +73,8 @@ def test_geometry_matches_abc(abc_geometric, abc_entries, abc_step):
     ends, and the lengths agree: the same piece of the same curve."""
     doc = abc_geometric.curves
     s = doc.normalization["scale"]
-    diag = 1.0 / s * np.linalg.norm(np.diff(np.stack([abc_geometric.mesh.bounds[0], abc_geometric.mesh.bounds[1]]), axis=0))
+    lo, hi = abc_geometric.mesh.bounds
+    diag = 1.0 / s * np.linalg.norm(np.diff(np.stack([lo, hi]), axis=0))
     tol = 1e-6 * diag
     worst = {}
     for c, e in zip(doc.curves, abc_entries):
@@ -105,13 +106,14 @@ def test_bsplines_become_beziers_within_tolerance(abc_geometric, abc_entries):
 def test_geometric_sharp_agrees_with_abc(abc_geometric, abc_entries, abc_step):
     """>= 96 % agreement. The known exceptions are four 0.18 mm lines between two cylinder faces
     that meet tangentially (same normal all along), which ABC marks sharp; we do not."""
-    from wireframe100k.cad import brep
     from OCP.BRepAdaptor import BRepAdaptor_Surface
     from OCP.GeomAbs import GeomAbs_Cylinder
     from OCP.TopAbs import TopAbs_EDGE, TopAbs_FACE
     from OCP.TopExp import TopExp
     from OCP.TopoDS import TopoDS
     from OCP.TopTools import TopTools_IndexedDataMapOfShapeListOfShape
+
+    from wireframe100k.cad import brep
 
     curves = abc_geometric.curves.curves
     assert abc_geometric.curves.sharp_source == "geometry"

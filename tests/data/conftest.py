@@ -9,8 +9,8 @@ import json
 import numpy as np
 import pytest
 
-from wireframe100k.split.shards import write_shard
 from wireframe100k.data.synthetic import write_synthetic_model
+from wireframe100k.split.shards import write_shard
 
 N_MODELS, N_VIEWS, PER_SHARD = 10, 5, 2
 H, W = 48, 64

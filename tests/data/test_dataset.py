@@ -147,7 +147,8 @@ def test_augmented_views_stay_geometrically_consistent(built):
             masks = s["curve_masks"][v].numpy()
             padded = np.pad(masks, ((0, 0), (1, 1), (1, 1)))
             near = padded[:, :-2, :-2] | padded[:, 1:-1, :-2] | padded[:, 2:, :-2] | padded[:, :-2, 1:-1] \
-                | padded[:, 1:-1, 1:-1] | padded[:, 2:, 1:-1] | padded[:, :-2, 2:] | padded[:, 1:-1, 2:] | padded[:, 2:, 2:]
+                | padded[:, 1:-1, 1:-1] | padded[:, 2:, 1:-1] \
+                | padded[:, :-2, 2:] | padded[:, 1:-1, 2:] | padded[:, 2:, 2:]
             for q, cid in enumerate(s["curve_ids"].tolist()):
                 uv, z = cameras.project(doc.by_id()[cid].points(np.linspace(*doc.by_id()[cid].domain(), 400)), K, w2c)
                 px = np.round(uv).astype(int)

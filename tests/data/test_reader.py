@@ -15,7 +15,6 @@ from wireframe100k.data.reader import iter_shard_members
 from wireframe100k.errors import DataError
 
 
-
 def assert_matches_folder(m, folder, doc, n_views):
     assert m.curves.to_dict() == doc.to_dict()
     assert m.scene == layout.read_json(folder / layout.SCENE_FILE)

@@ -10,8 +10,7 @@ from scipy.spatial.transform import Rotation
 
 from wireframe100k.cli import main
 from wireframe100k.curves import CurvesDocument, Line
-from wireframe100k.eval import (EvalSettings, eval_frame, evaluate, point_metrics,
-                                sample, select_curves, umeyama)
+from wireframe100k.eval import EvalSettings, eval_frame, evaluate, point_metrics, sample, select_curves, umeyama
 
 
 def moved(doc: CurvesDocument, scale=1.0, R=None, t=(0, 0, 0)) -> CurvesDocument:

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 import torch
 
-from wireframe100k.split.shards import write_shard
 from wireframe100k.data.synthetic import write_synthetic_model
+from wireframe100k.split.shards import write_shard
 
 N_MODELS, N_VIEWS = 2, 3
 

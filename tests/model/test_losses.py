@@ -7,8 +7,7 @@ import math
 import pytest
 import torch
 
-from wireframe100k.model.losses import (cldice, curve_depth_consistency, match, point_logits, soft_skeleton,
-                                        weighted_bce)
+from wireframe100k.model.losses import cldice, curve_depth_consistency, match, point_logits, soft_skeleton, weighted_bce
 
 
 def test_weighted_bce_balances_rare_positives():

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 import torch
 
-from wireframe100k.data import collate
 from wireframe100k.curves import CURVE_CLASS_IDS
+from wireframe100k.data import collate
 from wireframe100k.model.config import NONE_CLASS, NUM_CLASSES, ModelConfig
 from wireframe100k.model.network import build_model
 from wireframe100k.model.query_decoder import attention_mask

@@ -186,7 +186,14 @@ def test_qa_and_show_commands(models, tmp_path, capsys):
     assert report["summary"]["problems"] == []
     text = capsys.readouterr().out
     assert "plate" in text and "near depth/normal discontinuity" in text
-    assert main(["qa", str(models / "plate"), "--max-undrawn-share", "0"]) in (0, 1)
+    # the plate's masks leave nothing undrawn, so even a limit of 0 passes ...
+    assert main(["qa", str(models / "plate"), "--max-undrawn-share", "0"]) == 0
+    # ... until one visible curve's pixels are taken out of a view
+    p = models / "plate" / layout.view_name(0, "curves.npz")
+    yx, ids = layout.read_curve_pixels(p)
+    keep = ids != ids[0]
+    layout.write_curve_pixels(p, yx[keep], ids[keep])
+    assert main(["qa", str(models / "plate"), "--max-undrawn-share", "0"]) == 1
     # masks moved off the geometry: the discontinuity share fails
     for i in range(4):
         p = models / "plate" / layout.view_name(i, "curves.npz")

@@ -50,7 +50,8 @@ def box_ply(tmp_path_factory):
 
 def _scene_conftest():
     """tests/scene/conftest.py by path (it writes asset caches), whatever the test packages are."""
-    spec = importlib.util.spec_from_file_location("_scene_conftest", Path(__file__).parents[1] / "scene" / "conftest.py")
+    scene_conftest = Path(__file__).parents[1] / "scene" / "conftest.py"
+    spec = importlib.util.spec_from_file_location("_scene_conftest", scene_conftest)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module

@@ -6,6 +6,7 @@ from __future__ import annotations
 import os
 import signal
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -25,6 +26,17 @@ VIEW_FILES = ("rgb.png", "depth.exr", "fg.png", "view.json")
 
 def _final_files(d) -> list[str]:
     return sorted(p.name for p in d.iterdir()) if d.exists() else []
+
+
+def _kill_when(ready, pid: int, timeout_s: float = 120.0) -> None:
+    """SIGKILL ``pid`` as soon as ``ready()`` holds (polled); fail loudly if it never does."""
+    deadline = time.monotonic() + timeout_s
+    while not ready():
+        if time.monotonic() > deadline:
+            os.kill(pid, signal.SIGKILL)
+            raise AssertionError(f"state to kill at not reached in {timeout_s} s")
+        time.sleep(0.02)
+    os.kill(pid, signal.SIGKILL)
 
 
 def test_outputs_timings_and_byte_identical_rerender(worker, box_ply, tmp_path):
@@ -138,15 +150,19 @@ def test_missing_asset_file_at_render_time(worker, box_ply, tmp_path, asset_cach
 
 def test_crashed_child_is_replaced(box_ply, tmp_path):
     bounds = trimesh.load(box_ply).bounds
-    # 999 views of 96x96 outlast the 1 s before the kill on any CPU (60 of 48x48 did not, once)
+    # 999 views of 96x96: the child is certainly still rendering when its first view appears
     recipe = tiny_recipe(views={"count": 999, "width": 96, "height": 96})
     long_scene = sample_scene(recipe, "box", bounds)
     with RenderWorker(recipe.render, threads=1) as w:
         w.render(box_ply, {**long_scene, "cameras": long_scene["cameras"][:1]}, tmp_path / "warm")
         first = w.pid
-        threading.Timer(1.0, os.kill, (first, signal.SIGKILL)).start()
+        # Kill the child once it is part-way through the long scene: its first view is on disk.
+        killed = tmp_path / "killed"
+        rendering = threading.Thread(target=_kill_when, args=(lambda: "v000.rgb.png" in _final_files(killed), first))
+        rendering.start()
         with pytest.raises(RenderError, match="died \\(killed by SIGKILL\\)"):
-            w.render(box_ply, long_scene, tmp_path / "killed")
+            w.render(box_ply, long_scene, killed)
+        rendering.join()
         left = _final_files(tmp_path / "killed")
         assert "scene.json" not in left and not any(".tmp-" in f for f in left)
         assert w.render(box_ply, {**long_scene, "cameras": long_scene["cameras"][:1]},

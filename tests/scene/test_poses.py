@@ -9,11 +9,11 @@ import math
 import numpy as np
 import pytest
 
-from wireframe100k.split.export import unit_cube_c2w
 from wireframe100k.cameras import Camera, look_at, project, w2c_to_c2w_opengl
 from wireframe100k.errors import RecipeError
 from wireframe100k.recipe import CameraConfig
 from wireframe100k.scene import cameras_from_transforms, sample_cameras, unit_cube_transform
+from wireframe100k.split.export import unit_cube_c2w
 
 BBOX = np.array([[-0.5, -0.3, 0.0], [0.5, 0.3, 0.4]])
 

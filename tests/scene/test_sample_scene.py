@@ -12,7 +12,7 @@ from wireframe100k import layout
 from wireframe100k.cameras import w2c_to_c2w_opengl
 from wireframe100k.errors import RecipeError, RenderError
 from wireframe100k.recipe import Recipe
-from wireframe100k.scene import AssetLibrary, SCENE_SCHEMA, cameras_from_scene, sample_scene
+from wireframe100k.scene import SCENE_SCHEMA, AssetLibrary, cameras_from_scene, sample_scene
 
 BBOX = [[-0.5, -0.4, 0.0], [0.5, 0.4, 0.3]]
 

@@ -106,7 +106,8 @@ def test_bad_inputs_fail_their_model_not_the_build(tmp_path):
     generate_step(3, src / "good.step")
     (src / "empty.step").write_bytes(b"")
     (src / "text.step").write_text("this is not a STEP file\n")
-    (src / "nosolid.step").write_text((src / "good.step").read_text().split("DATA;")[0] + "DATA;\nENDSEC;\nEND-ISO-10303-21;\n")
+    header = (src / "good.step").read_text().split("DATA;")[0]
+    (src / "nosolid.step").write_text(header + "DATA;\nENDSEC;\nEND-ISO-10303-21;\n")
     recipe = tmp_path / "r.yaml"
     recipe.write_text(SMOKE.read_text().replace(
         "source:\n  kind: procedural\n  count: 4\n  first_seed: 100\n",

@@ -18,7 +18,7 @@ and vice versa (a parametric distance bounds the geometric one).
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 

@@ -16,7 +16,6 @@ import tempfile
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Optional
 
 import numpy as np
 import trimesh
@@ -69,7 +68,7 @@ class _Clock:
         return self.timings
 
 
-def _abc_sharp(spec: ModelSpec, shape, edges, cad: CadConfig, brep) -> Optional[list[bool]]:
+def _abc_sharp(spec: ModelSpec, shape, edges, cad: CadConfig, brep) -> list[bool] | None:
     """ABC's sharp flag per edge when the features file is beside the STEP and agrees with it.
 
     Agreement: one features entry per map edge, with the same curve type at every id. In

@@ -21,7 +21,7 @@ class Normalization:
     object_size: float
 
     @classmethod
-    def from_bbox(cls, bbox, object_size: float) -> "Normalization":
+    def from_bbox(cls, bbox, object_size: float) -> Normalization:
         """From a CAD-frame box [[xmin, ymin, zmin], [xmax, ymax, zmax]] (2, 3)."""
         lo, hi = (np.asarray(b, dtype=np.float64) for b in np.asarray(bbox, dtype=np.float64))
         side = float((hi - lo).max())

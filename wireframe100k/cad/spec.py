@@ -21,7 +21,7 @@ import logging
 import re
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal, Optional
+from typing import Literal
 
 from ..errors import CadError
 from ..recipe import SourceConfig
@@ -45,17 +45,17 @@ class ModelSpec:
 
     model_id: str
     kind: Literal["step", "abc_features", "procedural"]
-    step_path: Optional[Path] = None
-    features_path: Optional[Path] = None
-    mesh_path: Optional[Path] = None
-    seed: Optional[int] = None
+    step_path: Path | None = None
+    features_path: Path | None = None
+    mesh_path: Path | None = None
+    seed: int | None = None
 
 
 def procedural_id(seed: int) -> str:
     return f"proc-{seed:06d}"
 
 
-def _abc_sibling(path: Path, what: str, suffixes) -> Optional[Path]:
+def _abc_sibling(path: Path, what: str, suffixes) -> Path | None:
     """The ABC file of another kind beside ``path`` (same id, hash and number), if present."""
     m = _ABC_NAME.match(path.stem)
     if not m:
@@ -126,7 +126,7 @@ def _step_dir(root: Path) -> list[ModelSpec]:
     return list(specs.values())
 
 
-def _first(folder: Path, what: str, suffixes) -> Optional[Path]:
+def _first(folder: Path, what: str, suffixes) -> Path | None:
     hits = sorted(p for p in folder.glob(f"*_{what}_*") if p.suffix.lower() in suffixes and p.is_file())
     return hits[0] if hits else None
 

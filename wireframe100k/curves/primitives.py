@@ -55,7 +55,7 @@ class Curve:
         """Derivative d point / d t at parameters ``t``, shape (N, 3) (not normalised)."""
         raise NotImplementedError
 
-    def transformed(self, scale: float, rotation=None, translation=None) -> "Curve":
+    def transformed(self, scale: float, rotation=None, translation=None) -> Curve:
         """The curve under p' = scale * R p + translation (R a proper rotation, default I)."""
         raise NotImplementedError
 

@@ -94,7 +94,7 @@ def curve_from_dict(d: Any, index: int = 0) -> Curve:
         try:
             arr = np.array(segs, dtype=np.float64)
         except (TypeError, ValueError):
-            raise CurveSchemaError(f"{where}: field 'segments' must be a list of 4x3 number arrays")
+            raise CurveSchemaError(f"{where}: field 'segments' must be a list of 4x3 number arrays") from None
         if arr.ndim != 3 or arr.shape[1:] != (4, 3):
             raise CurveSchemaError(f"{where}: field 'segments' must have shape (S, 4, 3), got {arr.shape}")
         if not np.all(np.isfinite(arr)):
@@ -149,7 +149,7 @@ class CurvesDocument:
                 "curves": [curve_to_dict(c) for c in self.curves]}
 
     @classmethod
-    def from_dict(cls, d: Any) -> "CurvesDocument":
+    def from_dict(cls, d: Any) -> CurvesDocument:
         if not isinstance(d, dict):
             raise CurveSchemaError("curves document must be a JSON object")
         if d.get("schema") != SCHEMA:
@@ -183,7 +183,7 @@ class CurvesDocument:
         os.replace(tmp, path)
 
     @classmethod
-    def load(cls, path) -> "CurvesDocument":
+    def load(cls, path) -> CurvesDocument:
         path = Path(path)
         try:
             d = json.loads(Path(path).read_text())

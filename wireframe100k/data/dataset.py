@@ -30,7 +30,7 @@ from __future__ import annotations
 import itertools
 import random
 import warnings
-from typing import Iterator, Sequence
+from collections.abc import Iterator, Sequence
 
 import numpy as np
 import torch
@@ -62,9 +62,10 @@ class Wireframe100K(IterableDataset):
     order and a buffer of ``shuffle_buffer`` models. ``resample``: draw shards with replacement
     (endless unless ``epoch_length`` items: samples, or batches with ``batch_views``). ``rank`` /
     ``world_size``: this process's share (default from ``torch.distributed``). ``on_error``:
-    "raise" or "skip" (warn and go on). ``batch_views``: yield ``collate``d batches of consecutive samples holding at most that many
-    views together (the paper's 48 images per batch; a sample with more views is a batch of its
-    own), packed inside the DataLoader workers, so the main process gets them without a copy.
+    "raise" or "skip" (warn and go on). ``batch_views``: yield ``collate``d batches of consecutive
+    samples holding at most that many views together (the paper's 48 images per batch; a sample
+    with more views is a batch of its own), packed inside the DataLoader workers, so the main
+    process gets them without a copy.
     ``shm_pool_bytes``: idle shared memory each DataLoader worker keeps for reuse (``data.shm``;
     0: a fresh block per sample, the torch default).
     """
@@ -146,7 +147,7 @@ class Wireframe100K(IterableDataset):
             url = item["url"]
             picked: dict[str, tuple] = {}
 
-            def select(key: str, names: list[str]) -> list[str]:
+            def select(key: str, names: list[str], picked=picked, url=url) -> list[str]:
                 rng = model_rng(self.seed, key, f"data/epoch{self.epoch}")
                 try:
                     chosen = choose_views(member_views(names), self.views, self.view_ids, rng)

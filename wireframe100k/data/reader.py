@@ -21,8 +21,8 @@ from __future__ import annotations
 import json
 import posixpath
 import tarfile
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Callable, Iterable, Iterator, Mapping, Sequence
 
 import fsspec
 import numpy as np
@@ -30,7 +30,7 @@ from fsspec.implementations.local import LocalFileSystem
 
 from .. import layout
 from ..cameras import Camera
-from ..curves import CurvesDocument, CurveSchemaError
+from ..curves import CurveSchemaError, CurvesDocument
 from ..errors import DataError
 
 MANIFEST_FILE = "manifest.json"

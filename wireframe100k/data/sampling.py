@@ -42,7 +42,10 @@ def _sample_numpy(mask, n, rng: np.random.Generator, ratio, radius, valid):
 
     lead, (H, W) = mask.shape[:-2], mask.shape[-2:]
     flat = mask.reshape(-1, H, W)
-    vflat = np.ones_like(flat) if valid is None else np.broadcast_to(np.asarray(valid, bool), mask.shape).reshape(-1, H, W)
+    if valid is None:
+        vflat = np.ones_like(flat)
+    else:
+        vflat = np.broadcast_to(np.asarray(valid, bool), mask.shape).reshape(-1, H, W)
     n_c = int(round(ratio * n))
     yx = np.empty((len(flat), n, 2), np.int64)
     near = np.zeros((len(flat), n), bool)

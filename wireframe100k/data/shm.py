@@ -95,7 +95,7 @@ class SharedSample(dict):
     """A sample (or batch) dict whose tensors are views of one pooled block. It behaves as a plain
     dict; sent to the main process it arrives as a plain dict."""
 
-    _lease: tuple["SharedBlockPool", _Block, dict, int] | None = None  # pool, block, layout, bytes
+    _lease: tuple[SharedBlockPool, _Block, dict, int] | None = None  # pool, block, layout, bytes
 
 
 class SharedBlockPool:

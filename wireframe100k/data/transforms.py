@@ -62,7 +62,7 @@ class ViewWarp:
 
     @classmethod
     def plan(cls, width: int, height: int, size: tuple[int, int] | None = None,
-             augment: Augment | None = None, rng: np.random.Generator | None = None) -> "ViewWarp":
+             augment: Augment | None = None, rng: np.random.Generator | None = None) -> ViewWarp:
         """The warp of one view. ``size`` is the output (H, W) (default: unchanged). Without
         ``augment`` it is a plain resize; with it, ``rng`` draws the scale, offset and blur."""
         ho, wo = (height, width) if size is None else (int(size[0]), int(size[1]))

@@ -65,7 +65,7 @@ class Similarity:
     def apply(self, p: np.ndarray) -> np.ndarray:
         return self.scale * np.asarray(p) @ self.rotation.T + self.translation
 
-    def after(self, other: "Similarity") -> "Similarity":
+    def after(self, other: Similarity) -> Similarity:
         """self o other: first ``other``, then ``self``."""
         return Similarity(self.scale * other.scale, self.rotation @ other.rotation,
                           self.scale * self.rotation @ other.translation + self.translation)

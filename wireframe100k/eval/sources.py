@@ -14,7 +14,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from ..curves import SCHEMA, CurvesDocument, CurveSchemaError
+from ..curves import SCHEMA, CurveSchemaError, CurvesDocument
 from ..errors import WireframeError
 
 

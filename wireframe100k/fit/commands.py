@@ -13,7 +13,7 @@ def _csv_ints(text: str) -> list[int]:
     try:
         return [int(x) for x in text.split(",") if x.strip()]
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated view numbers, got {text!r}")
+        raise argparse.ArgumentTypeError(f"expected comma-separated view numbers, got {text!r}") from None
 
 
 def register(sub) -> None:

@@ -120,9 +120,9 @@ def fit(model_data, masks="gt", settings: FitSettings = FitSettings(),
     if s.snap_final:
         curves = snap_endpoints(curves, s.snap_px * lifted.unit)
     t_end = time.perf_counter()
+    masks_name = str(masks) if isinstance(masks, (str, Path)) else "predictions"
     doc = CurvesDocument(model_id=model_data.model_id, curves=curves,
-                         source={"kind": "fit", "masks": str(masks) if isinstance(masks, (str, Path)) else "predictions",
-                                 "views": [v.index for v in views]},
+                         source={"kind": "fit", "masks": masks_name, "views": [v.index for v in views]},
                          normalization=dict(model_data.curves.normalization))
     stats = {"lift": lifted.stats, "unit_m": lifted.unit, "instances": len(lifted.instances),
              "fitted": len(curves), "types": {t: sum(c.type == t for c in curves) for t in CURVE_CLASS_IDS},

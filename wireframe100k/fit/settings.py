@@ -60,7 +60,7 @@ class FitSettings:
     min_score: float = 0.0              # predicted instances scored below this are not fitted
     seed: int = 0                       # RANSAC stream: recipe.model_rng(seed, model_id, "fit")
 
-    def with_(self, **kw) -> "FitSettings":
+    def with_(self, **kw) -> FitSettings:
         return replace(self, **kw)
 
     def to_dict(self) -> dict:

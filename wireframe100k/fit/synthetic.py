@@ -60,7 +60,8 @@ def cameras_around(n: int, rng: np.random.Generator, target, width: int = 512, h
         az = 2 * math.pi * (i + rng.uniform(0.2, 0.8)) / n
         el = math.radians(rng.uniform(*elevation_deg))
         r = rng.uniform(*distance)
-        eye = np.asarray(target) + r * np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
+        direction = np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
+        eye = np.asarray(target) + r * direction
         out.append(Camera(K=K, w2c=look_at(eye, target), width=width, height=height))
     return out
 

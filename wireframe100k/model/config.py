@@ -7,7 +7,6 @@ model is built and trained, so they live with the model and travel inside its ch
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, fields
-from typing import Optional
 
 from ..curves import CURVE_CLASS_IDS
 
@@ -26,9 +25,9 @@ class ModelConfig:
     vit_depth: int = 4
     vit_heads: int = 3
     vit_patch: int = 16
-    dinov2_repo: Optional[str] = None     # local clone of facebookresearch/dinov2 (torch.hub source)
+    dinov2_repo: str | None = None     # local clone of facebookresearch/dinov2 (torch.hub source)
     dinov2_arch: str = "dinov2_vits14"
-    dinov2_weights: Optional[str] = None  # local .pth state dict
+    dinov2_weights: str | None = None  # local .pth state dict
     freeze_encoder: bool = False
     cross_view_layers: int = 1  # global attention over all views' coarsest tokens (VGGT-like)
     hidden_dim: int = 64
@@ -47,7 +46,7 @@ class ModelConfig:
         return d
 
     @classmethod
-    def from_dict(cls, d: dict) -> "ModelConfig":
+    def from_dict(cls, d: dict) -> ModelConfig:
         d = {k: v for k, v in d.items() if k in {f.name for f in fields(cls)}}
         if "encoder_channels" in d:
             d["encoder_channels"] = tuple(d["encoder_channels"])
@@ -79,5 +78,5 @@ class LossConfig:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, d: dict) -> "LossConfig":
+    def from_dict(cls, d: dict) -> LossConfig:
         return cls(**{k: v for k, v in d.items() if k in {f.name for f in fields(cls)}})

@@ -24,7 +24,7 @@ all views together (VGGT's "global attention"), so every view's features see the
 from __future__ import annotations
 
 import math
-from typing import NamedTuple, Optional, Protocol
+from typing import NamedTuple, Protocol
 
 import torch
 import torch.nn.functional as F
@@ -37,12 +37,12 @@ IMAGENET_STD = (0.229, 0.224, 0.225)
 
 class EncoderOutput(NamedTuple):
     features: list  # [(B, V, C_i, H/s_i, W/s_i)] for STRIDES
-    depth: Optional[Tensor]  # (B, V, 1, H, W) metres, or None
+    depth: Tensor | None  # (B, V, 1, H, W) metres, or None
 
 
 class TokenOutput(NamedTuple):
     tokens: Tensor  # (B, V, h, w, C)
-    depth: Optional[Tensor]  # (B, V, 1, H, W) metres, or None
+    depth: Tensor | None  # (B, V, 1, H, W) metres, or None
 
 
 class ViewEncoder(Protocol):
@@ -190,7 +190,8 @@ class TokenPyramid(nn.Module):
         c4, c8, c16, c32 = channels
         self.proj = nn.Sequential(nn.Conv2d(tokens.embed_dim, c16, 1), nn.GroupNorm(_groups(c16), c16))
         self.mixer = CrossViewMixer(c16, heads, cross_view_layers)
-        self.to8 = nn.Sequential(nn.ConvTranspose2d(c16, c8, 2, 2), nn.GroupNorm(_groups(c8), c8), nn.ReLU(inplace=True))
+        self.to8 = nn.Sequential(nn.ConvTranspose2d(c16, c8, 2, 2), nn.GroupNorm(_groups(c8), c8),
+                                 nn.ReLU(inplace=True))
         self.to4 = nn.Sequential(nn.ConvTranspose2d(c8, c4, 2, 2), nn.GroupNorm(_groups(c4), c4), nn.ReLU(inplace=True))
         self.to32 = conv_gn(c16, c32, stride=2)
 

@@ -20,9 +20,9 @@ import logging
 import math
 import os
 import time
+from collections.abc import Iterator
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Iterator, Optional
 
 import torch
 
@@ -42,7 +42,7 @@ class TrainConfig:
     steps: int = 1000
     batch_views: int = 48
     views: tuple = (2, 12)
-    size: Optional[tuple] = None   # (H, W) the dataset resizes to; None = the views' own
+    size: tuple | None = None   # (H, W) the dataset resizes to; None = the views' own
     lr: float = 1e-4
     weight_decay: float = 0.05
     warmup: int = 100              # linear warm-up steps, then cosine decay to 10 % of lr

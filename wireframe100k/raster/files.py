@@ -11,7 +11,7 @@ import numpy as np
 
 from .. import layout
 from ..cameras import Camera
-from ..curves import CurvesDocument, CurveSchemaError
+from ..curves import CurveSchemaError, CurvesDocument
 from ..errors import MaskError
 from ..recipe import MaskConfig
 from .masks import PreparedCurves, curve_masks

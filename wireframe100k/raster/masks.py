@@ -28,8 +28,8 @@ Pipeline for one view (all curves at once, numpy):
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import Iterable
 
 import numpy as np
 

@@ -21,8 +21,8 @@ mesh's angular deflection, 0.2 rad = 11.5 deg by default, below the 20 deg defau
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from pathlib import Path
-from typing import Iterable
 
 import cv2
 import numpy as np
@@ -61,7 +61,7 @@ def discontinuity_map(depth, camera: Camera, depth_jump: float = 0.02, crease_de
     cos_thr = np.float32(math.cos(math.radians(crease_deg)))
     # (dy, dx) steps: row, column, both diagonals
     for dy, dx in ((0, 1), (1, 0), (1, 1), (1, -1)):
-        def shift(a, k):  # a[..., y + k*dy, x + k*dx] over the core region
+        def shift(a, k, dy=dy, dx=dx):  # a[..., y + k*dy, x + k*dx] over the core region
             return a[..., 1 + k * dy:H - 1 + k * dy, 1 + k * dx:W - 1 + k * dx]
         c, n = shift(depth, 0), shift(depth, 1)
         hc, hn = shift(hit, 0), shift(hit, 1)

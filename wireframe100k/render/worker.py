@@ -120,7 +120,7 @@ class RenderWorker:
 
     # --- lifecycle ---------------------------------------------------------------------------
 
-    def __enter__(self) -> "RenderWorker":
+    def __enter__(self) -> RenderWorker:
         return self
 
     def __exit__(self, *exc) -> None:

@@ -59,7 +59,7 @@ class AssetLibrary:
     textures: tuple[Asset, ...] = field(default=())
 
     @classmethod
-    def scan(cls, cache_dir, val_fraction: float = 0.1, test_fraction: float = 0.1) -> "AssetLibrary":
+    def scan(cls, cache_dir, val_fraction: float = 0.1, test_fraction: float = 0.1) -> AssetLibrary:
         """List the assets present under ``cache_dir`` (sorted by name; a missing folder is empty)."""
         root = Path(cache_dir)
         hdris = []
@@ -80,7 +80,7 @@ class AssetLibrary:
                                       asset_split(d.name, val_fraction, test_fraction)))
         return cls(root=root, hdris=tuple(hdris), textures=tuple(textures))
 
-    def for_split(self, split: str) -> "AssetLibrary":
+    def for_split(self, split: str) -> AssetLibrary:
         """The assets of one split only."""
         if split not in SPLITS:
             raise ValueError(f"split must be one of {SPLITS}, got {split!r}")

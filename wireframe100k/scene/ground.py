@@ -13,7 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .draws import random_color, uniform as _u
+from .draws import random_color
+from .draws import uniform as _u
 
 PROCEDURAL_KINDS = ("checker", "tiles", "noise", "voronoi")
 

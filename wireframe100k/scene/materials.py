@@ -21,7 +21,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .draws import random_color, uniform as _u
+from .draws import random_color
+from .draws import uniform as _u
 
 
 def _rotation(rng) -> list[float]:

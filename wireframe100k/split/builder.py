@@ -42,7 +42,7 @@ class BuildPlan:
     shards: list[tuple]  # shard index -> tuple of cad.ModelSpec
 
     @classmethod
-    def make(cls, recipe: Recipe) -> "BuildPlan":
+    def make(cls, recipe: Recipe) -> BuildPlan:
         from ..cad import list_models
 
         specs = list_models(recipe.source)

@@ -17,7 +17,7 @@ def _csv_ints(text: str) -> list[int]:
     try:
         return [int(x) for x in text.split(",") if x.strip()]
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated shard numbers, got {text!r}")
+        raise argparse.ArgumentTypeError(f"expected comma-separated shard numbers, got {text!r}") from None
 
 
 def _csv(text: str) -> list[str]:

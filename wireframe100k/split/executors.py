@@ -13,10 +13,10 @@ import multiprocessing as mp
 import os
 import queue
 import time
+from collections.abc import Callable, Iterator
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Iterator
 
 from ..errors import BuildError
 from ..proc import die_with_parent

@@ -12,9 +12,9 @@ import hashlib
 import io
 import tarfile
 import uuid
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterable
 
 import fsspec
 

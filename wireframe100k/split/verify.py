@@ -18,7 +18,7 @@ import fsspec
 import numpy as np
 
 from .. import layout
-from ..curves import CurvesDocument, CurveSchemaError
+from ..curves import CurveSchemaError, CurvesDocument
 from .builder import MANIFEST
 from .shard_job import sha256_file
 from .shards import TMP_MARK
