@@ -3,7 +3,7 @@
 A shard job is self-contained (recipe, shard index, model specs, output URL), so a local process,
 a Ray task or a Slurm array task runs the same function. It writes, in this order:
 
-1. the tar, under a temporary name, renamed when complete (``shards.write_shard``);
+1. the tar, streamed under a temporary name, renamed when complete (``shards.write_shard_stream``);
 2. its record ``_shards/shard-NNNNNN.json`` (ShardInfo, per-model stage times, QA figures and
    failures), also atomically.
 
@@ -28,7 +28,7 @@ import fsspec
 from ..layout import encode_json
 from ..recipe import Recipe
 from .pipeline import ModelResult, build_model
-from .shards import model_members, shard_name, tar_bytes, write_atomic, write_shard_bytes
+from .shards import model_files, shard_name, write_atomic, write_shard_stream
 
 RECORDS_DIR = "_shards"
 
@@ -98,10 +98,9 @@ def run_shard_job(job: ShardJob, progress=None) -> dict:
                     members += old[spec.model_id]
                     packed.append(spec.model_id)
             elif r.ok:
-                members += model_members(spec.model_id, r.model_dir)
+                members += model_files(spec.model_id, r.model_dir)
                 packed.append(spec.model_id)
-        data = tar_bytes(members)
-        info = write_shard_bytes(job.out_url, job.index, data, packed)
+        info = write_shard_stream(job.out_url, job.index, members, packed)
         pack_seconds = time.perf_counter() - t_pack
         for r in results:
             if r.ok:

@@ -4,6 +4,10 @@ A member is ``<model_id>.<file>`` (e.g. ``00000050.v003.rgb.png``), so webdatase
 model id. Tar headers carry no time, owner or mode that varies, so the same files give the same
 bytes. A shard is written under a temporary name and renamed only when complete, through fsspec,
 so the output can be a local path or any fsspec URL.
+
+``write_shard_stream`` streams the tar to its target: each member is copied from its file in
+tarfile's 16 KiB blocks and the sha256 is taken from the bytes as they are written, so the
+packer's memory does not grow with the shard (a 1.2 GB shard used to be held whole three times).
 """
 
 from __future__ import annotations
@@ -38,32 +42,91 @@ class ShardInfo:
                 "model_ids": list(self.model_ids)}
 
 
-def model_members(model_id: str, model_dir) -> list[tuple[str, bytes]]:
-    """The shard members of one unpacked model folder, in file-name order."""
+def model_files(model_id: str, model_dir) -> list[tuple[str, Path]]:
+    """The shard members of one unpacked model folder, ``(member name, path)``, in file-name order
+    (files only, hidden temporaries left out)."""
     files = sorted(p for p in Path(model_dir).iterdir() if p.is_file() and not p.name.startswith("."))
-    return [(f"{model_id}.{p.name}", p.read_bytes()) for p in files]
+    return [(f"{model_id}.{p.name}", p) for p in files]
+
+
+# A member's data: bytes in memory, or a local file read in blocks as it is written.
+MemberData = bytes | Path
+
+
+def _member_info(name: str, size: int) -> tarfile.TarInfo:
+    info = tarfile.TarInfo(name)
+    info.size = size
+    info.mtime = 0
+    info.mode = 0o644
+    info.uid = info.gid = 0
+    info.uname = info.gname = ""
+    return info
+
+
+def write_tar(fileobj, members: Iterable[tuple[str, MemberData]]) -> None:
+    """Write a deterministic tar of (name, bytes or path) members, in the order given, to the
+    writable ``fileobj``; a path is copied in blocks, never read whole."""
+    with tarfile.open(fileobj=fileobj, mode="w", format=tarfile.USTAR_FORMAT) as tar:
+        for name, data in members:
+            if isinstance(data, Path):
+                with open(data, "rb") as f:
+                    tar.addfile(_member_info(name, data.stat().st_size), f)
+            else:
+                tar.addfile(_member_info(name, len(data)), io.BytesIO(data))
 
 
 def tar_bytes(members: Iterable[tuple[str, bytes]]) -> bytes:
     """A deterministic tar of (name, data) members, in the order given."""
     buf = io.BytesIO()
-    with tarfile.open(fileobj=buf, mode="w", format=tarfile.USTAR_FORMAT) as tar:
-        for name, data in members:
-            info = tarfile.TarInfo(name)
-            info.size = len(data)
-            info.mtime = 0
-            info.mode = 0o644
-            info.uid = info.gid = 0
-            info.uname = info.gname = ""
-            tar.addfile(info, io.BytesIO(data))
+    write_tar(buf, members)
     return buf.getvalue()
 
 
 def write_shard(out_url: str, index: int, models: Iterable[tuple[str, str | Path]]) -> ShardInfo:
     """Pack model folders ``(model_id, dir)`` into ``<out_url>/shard-NNNNNN.tar`` atomically."""
     models = list(models)
-    data = tar_bytes(m for model_id, d in models for m in model_members(model_id, d))
-    return write_shard_bytes(out_url, index, data, [model_id for model_id, _ in models])
+    return write_shard_stream(out_url, index, (m for model_id, d in models for m in model_files(model_id, d)),
+                              [model_id for model_id, _ in models])
+
+
+class _HashingWriter:
+    """A write-only file that passes bytes on to ``f`` and keeps their sha256 and count."""
+
+    def __init__(self, f):
+        self._f = f
+        self.sha256 = hashlib.sha256()
+        self.bytes = 0
+
+    def write(self, data) -> int:
+        self._f.write(data)
+        self.sha256.update(data)
+        self.bytes += len(data)
+        return len(data)
+
+    def tell(self) -> int:
+        return self.bytes
+
+
+def write_shard_stream(out_url: str, index: int, members: Iterable[tuple[str, MemberData]],
+                       model_ids) -> ShardInfo:
+    """Stream the tar of ``members`` as shard ``index`` under ``out_url``: written under a
+    temporary name, hashed as it is written, then renamed. Same bytes as ``tar_bytes``; the
+    memory it holds is tarfile's copy buffer, whatever the shard's size."""
+    name = shard_name(index)
+    fs, root = fsspec.core.url_to_fs(out_url)
+    fs.makedirs(root, exist_ok=True)
+    path = f"{root.rstrip('/')}/{name}"
+    tmp = f"{path}{TMP_MARK}{uuid.uuid4().hex[:8]}"
+    try:
+        with fs.open(tmp, "wb") as f:
+            out = _HashingWriter(f)
+            write_tar(out, members)
+        fs.mv(tmp, path)
+    except BaseException:
+        if fs.exists(tmp):
+            fs.rm(tmp)
+        raise
+    return ShardInfo(name=name, sha256=out.sha256.hexdigest(), bytes=out.bytes, model_ids=tuple(model_ids))
 
 
 def write_atomic(fs, path: str, data: bytes) -> None:
@@ -73,13 +136,3 @@ def write_atomic(fs, path: str, data: bytes) -> None:
     with fs.open(tmp, "wb") as f:
         f.write(data)
     fs.mv(tmp, path)
-
-
-def write_shard_bytes(out_url: str, index: int, data: bytes, model_ids) -> ShardInfo:
-    """Write ready tar bytes as shard ``index`` under ``out_url``: a temporary name, then rename."""
-    name = shard_name(index)
-    fs, root = fsspec.core.url_to_fs(out_url)
-    fs.makedirs(root, exist_ok=True)
-    write_atomic(fs, f"{root.rstrip('/')}/{name}", data)
-    return ShardInfo(name=name, sha256=hashlib.sha256(data).hexdigest(), bytes=len(data),
-                     model_ids=tuple(model_ids))
