@@ -192,6 +192,20 @@ class ShardConfig(_Section):
     models_per_shard: int = Field(default=8, ge=1)
 
 
+class ResourcesConfig(_Section):
+    """What one shard task asks of Ray or Slurm (flags override each). Left out of the recipe hash:
+    it changes where a shard is built, not what is in it."""
+
+    threads: int = Field(default=4, ge=1, description="CPUs (Cycles threads) per shard task on Ray and "
+                         "Slurm when render.threads is 0; never the driver's core count")
+    mem_gb: float = Field(default=8.0, gt=0, description="memory per shard task, GiB: the shard job "
+                          "(about 0.5 GiB) and its Blender child (up to render.worker_memory_mb)")
+    gpus: int = Field(default=0, ge=0, description="GPUs per shard task; > 0 renders on them (OptiX, "
+                      "else CUDA) and fails where none is usable")
+    time_min: int = Field(default=240, ge=1, description="Slurm time limit per shard task, minutes; a "
+                          "task that reaches it is requeued and resumes at its first unfinished model")
+
+
 class Recipe(_Section):
     name: str
     seed: int = 0
@@ -206,9 +220,12 @@ class Recipe(_Section):
     assets: AssetsConfig = AssetsConfig()
     masks: MaskConfig = MaskConfig()
     shards: ShardConfig = ShardConfig()
+    resources: ResourcesConfig = ResourcesConfig()
 
     def canonical_json(self) -> str:
-        return json.dumps(self.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
+        """The recipe's content (``resources`` left out) as canonical JSON."""
+        return json.dumps(self.model_dump(mode="json", exclude={"resources"}), sort_keys=True,
+                          separators=(",", ":"))
 
     @property
     def hash(self) -> str:

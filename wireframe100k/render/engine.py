@@ -60,24 +60,44 @@ def prepare_out_dir(out_dir: Path) -> None:
                           path=out_dir) from None
 
 
-def select_device(device: str) -> str:
-    """``CPU`` or the GPU backend Cycles will use for ``device`` (``cpu`` | ``gpu`` | ``auto``)."""
-    if device == "cpu":
-        return "CPU"
+def cycles_devices() -> dict[str, list[str]]:
+    """Names of the devices Cycles can use, by GPU backend (``GPU_BACKENDS``), as this process
+    sees them (``CUDA_VISIBLE_DEVICES`` applies); backends not compiled into Blender are absent."""
     prefs = bpy.context.preferences.addons["cycles"].preferences
+    out = {}
     for backend in GPU_BACKENDS:
         try:
             prefs.compute_device_type = backend
         except TypeError:  # not compiled into this Blender
             continue
         prefs.get_devices()
-        found = [d for d in prefs.devices if d.type == backend]
-        if found:
+        out[backend] = [d.name for d in prefs.devices if d.type == backend]
+    return out
+
+
+def select_device(device: str) -> str:
+    """``CPU`` or the GPU backend Cycles will use for ``device`` (``cpu`` | ``gpu`` | ``auto``):
+    OptiX where there is an OptiX device, else CUDA (then HIP, oneAPI, Metal), with every device
+    of that backend enabled and none other. ``gpu`` without one is a ``RenderError`` naming what
+    Cycles found; ``auto`` without one renders on the CPU."""
+    if device == "cpu":
+        return "CPU"
+    found = cycles_devices()
+    for backend in GPU_BACKENDS:
+        if found.get(backend):
+            prefs = bpy.context.preferences.addons["cycles"].preferences
+            prefs.compute_device_type = backend
+            prefs.get_devices()
             for d in prefs.devices:
                 d.use = d.type == backend
             return backend
     if device == "gpu":
-        raise RenderError(f"render.device is 'gpu' but Cycles finds no GPU ({', '.join(GPU_BACKENDS)})")
+        visible = os.environ.get("CUDA_VISIBLE_DEVICES")
+        raise RenderError(
+            f"render.device is 'gpu' (or --gpus was given) but Cycles finds no GPU: backends in this "
+            f"Blender {', '.join(found) or 'none'}, none with a device; CUDA_VISIBLE_DEVICES="
+            f"{'(unset)' if visible is None else repr(visible)}. Render on the CPU with --gpus 0 and "
+            "render.device cpu, or run where a GPU and its driver are visible")
     return "CPU"
 
 

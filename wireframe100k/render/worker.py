@@ -6,7 +6,12 @@ replaces after ``models_per_worker`` models or as soon as its resident memory pa
 ``worker_memory_mb``. An error in the child comes back as ``RenderError`` with its message; a
 child that dies (segfault, out-of-memory kill, timeout) becomes a ``RenderError`` too, and the
 next model gets a fresh child. The child's stdout/stderr (Blender's chatter) go to a log file,
-whose last lines are quoted when a child dies.
+whose last lines are quoted when a child dies; ``model_log`` is what it wrote while the last model
+rendered, which the shard job keeps under the split's ``_logs/`` when that model fails.
+
+Devices: the child picks its render device once, at start (``engine.select_device``: OptiX, else
+CUDA, among the GPUs its ``CUDA_VISIBLE_DEVICES`` shows); a ``gpu`` request without a usable GPU
+fails every render of this worker with the same clear error, without starting Blender again.
 """
 
 from __future__ import annotations
@@ -31,6 +36,7 @@ log = logging.getLogger(__name__)
 _WORKER_IDS = itertools.count()
 START_TIMEOUT_S = 300.0  # importing bpy on a cold, busy machine can take a while
 LOG_TAIL_LINES = 15
+MODEL_LOG_MAX_BYTES = 1 << 20  # a failed model's log keeps at most its last MiB
 
 
 def _rss_mb(status_file: str = "/proc/self/status") -> tuple[float, float]:
@@ -74,7 +80,13 @@ def _serve(conn, device: str, threads: int, log_path: str) -> None:
             conn.send(("error", RenderError(f"cannot import Blender (bpy) in the render worker: "
                                             f"{type(e).__name__}: {e}")))
             return
-        conn.send(("ready", {"pid": os.getpid(), "blender": bpy.app.version_string, "scratch": scratch}))
+        try:
+            backend = engine.select_device(device)
+        except WireframeError as e:
+            conn.send(("error", e))
+            return
+        conn.send(("ready", {"pid": os.getpid(), "blender": bpy.app.version_string, "scratch": scratch,
+                             "device": backend}))
         while True:
             try:
                 kind, payload = conn.recv()
@@ -99,12 +111,15 @@ class RenderWorker:
     """Renders models in a child process; use as a context manager.
 
     ``render_cfg``: a ``recipe.RenderConfig`` (device, worker limits, timeout); ``threads``: Cycles
-    threads (0: ``render_cfg.threads``, and 0 there: Blender's automatic count).
-    ``history`` holds one dict per model rendered: ``pid``, ``rss_mb``, ``peak_rss_mb``.
+    threads (0: ``render_cfg.threads``, and 0 there: Blender's automatic count); ``device``:
+    ``cpu`` | ``gpu`` | ``auto``, overriding ``render_cfg.device`` (an executor's GPU request).
+    ``history`` holds one dict per model rendered: ``pid``, ``rss_mb``, ``peak_rss_mb``, ``device``
+    (the Cycles backend: ``CPU``, ``OPTIX``, ``CUDA``, ...); ``devices`` the set of them.
     """
 
-    def __init__(self, render_cfg, threads: int = 0, log_dir=None):
+    def __init__(self, render_cfg, threads: int = 0, log_dir=None, device: str | None = None):
         self.cfg = render_cfg
+        self.device = device or render_cfg.device
         self.threads = int(threads or render_cfg.threads)
         self._own_log_dir = log_dir is None
         self.log_dir = Path(tempfile.mkdtemp(prefix="wf100k-render-logs-") if log_dir is None else log_dir)
@@ -117,13 +132,18 @@ class RenderWorker:
         self._scratch = None  # the child's scratch folder (removed here if the child is killed)
         self.children_started = 0
         self.history: list[dict] = []
+        self.devices: set[str] = set()
+        self._start_error: Exception | None = None  # bpy or the device missing: no use retrying
+        self._log_mark = 0  # size of the log when the last render began
 
     # --- lifecycle ---------------------------------------------------------------------------
 
     def __enter__(self) -> RenderWorker:
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, exc_type, *exc) -> None:
+        if exc_type is not None:  # interrupted (a time-out signal, a kill): don't wait for the render
+            self._stop(kill=True)
         self.close()
 
     @property
@@ -132,12 +152,14 @@ class RenderWorker:
 
 
     def _start(self) -> None:
+        if self._start_error is not None:
+            raise self._start_error
         if importlib.util.find_spec("bpy") is None:
             raise RenderError("rendering needs Blender as a Python module: pip install bpy==5.0.1 "
                               "(see requirements.txt)")
         ctx = mp.get_context("spawn")
         parent, child = ctx.Pipe()
-        proc = ctx.Process(target=_serve, args=(child, self.cfg.device, self.threads, str(self.log_path)),
+        proc = ctx.Process(target=_serve, args=(child, self.device, self.threads, str(self.log_path)),
                            name="wireframe100k-render")
         proc.start()
         child.close()
@@ -146,6 +168,7 @@ class RenderWorker:
         kind, payload = self._receive(START_TIMEOUT_S, "starting")
         if kind != "ready":
             self._stop(kill=True)
+            self._start_error = payload
             raise payload
         self._scratch = payload["scratch"]
         log.debug("render worker pid %s ready (Blender %s)", payload["pid"], payload["blender"])
@@ -183,6 +206,18 @@ class RenderWorker:
         except OSError:
             return ""
         return "\n".join(lines[-LOG_TAIL_LINES:])
+
+    def model_log(self) -> str:
+        """What the child wrote (Blender's output, tracebacks) while the last model rendered: at most
+        its last ``MODEL_LOG_MAX_BYTES``; empty before any render."""
+        try:
+            with open(self.log_path, "rb") as f:
+                size = f.seek(0, os.SEEK_END)
+                start = self._log_mark if size >= self._log_mark else 0  # a new child truncated it
+                f.seek(max(start, size - MODEL_LOG_MAX_BYTES))
+                return f.read().decode(errors="replace")
+        except OSError:
+            return ""
 
     def _kill(self) -> int:
         """Kill the child and remove its half-written temporaries; returns its pid."""
@@ -232,8 +267,10 @@ class RenderWorker:
         ``cycles_sync``, ``cycles_render``, ``write``, ``total``) and ``views``, ``device``,
         ``rss_mb``, ``peak_rss_mb``, ``pid``. Raises ``RenderError``.
         """
+        self._log_mark = self.log_path.stat().st_size if self.log_path.exists() else 0
         if self._proc is None:
             self._start()
+            self._log_mark = 0
         payload = {"mesh_path": str(mesh_path), "scene": scene, "out_dir": str(out_dir),
                    "assets_dir": None if assets_dir is None else str(assets_dir)}
         pid = self._proc.pid
@@ -250,7 +287,9 @@ class RenderWorker:
         if kind == "error":
             raise result
         result["pid"] = pid
-        self.history.append({"pid": pid, "rss_mb": result["rss_mb"], "peak_rss_mb": result["peak_rss_mb"]})
+        self.history.append({"pid": pid, "rss_mb": result["rss_mb"], "peak_rss_mb": result["peak_rss_mb"],
+                             "device": result["device"]})
+        self.devices.add(result["device"])
         if self._served >= self.cfg.models_per_worker or result["rss_mb"] > self.cfg.worker_memory_mb:
             log.debug("replacing render worker %s after %d models at %.0f MiB", pid, self._served,
                       result["rss_mb"])

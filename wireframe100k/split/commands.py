@@ -33,15 +33,22 @@ def register(sub) -> None:
     p.add_argument("--executor", choices=["local", "ray", "slurm"], default="local")
     p.add_argument("--workers", type=int, default=1, help="parallel shard workers (local, ray)")
     p.add_argument("--threads", type=int, default=0,
-                   help="render threads per worker (default: recipe, else cores / workers)")
+                   help="render threads (CPUs) per worker or task (default: recipe's render.threads, "
+                        "else cores / workers locally, resources.threads on ray and slurm)")
+    p.add_argument("--mem-gb", type=float, default=0.0,
+                   help="memory per shard task, GiB (ray, slurm; default: recipe's resources.mem_gb)")
     p.add_argument("--shards", type=_csv_ints, help="rebuild exactly these shards, e.g. 3,7")
     p.add_argument("--models", type=_csv, help="rebuild exactly these models, e.g. proc-000001")
     p.add_argument("--overwrite", action="store_true", help="rebuild a folder made from another recipe")
     p.add_argument("--ray-address", help="join this Ray cluster ('auto' for the running one)")
-    p.add_argument("--gpus", type=float, default=0.0, help="GPUs per shard task (ray, slurm)")
+    p.add_argument("--gpus", type=int, default=None,
+                   help="GPUs per worker or task, rendered on with OptiX, else CUDA (default: recipe's "
+                        "resources.gpus; 0 renders on the CPU)")
     p.add_argument("--retries", type=int, default=2, help="retries of a shard whose worker died")
     p.add_argument("--slurm-partition")
-    p.add_argument("--slurm-time", type=int, default=240, help="minutes per shard task")
+    p.add_argument("--time-min", "--slurm-time", dest="time_min", type=int, default=0,
+                   help="Slurm time limit per shard task, minutes (default: recipe's resources.time_min); "
+                        "a task reaching it is requeued and resumes from its checkpoints")
     p.add_argument("--slurm-cluster", default=None,
                    help="submitit cluster: default auto (Slurm), 'local' for local processes")
     p.add_argument("--slurm-folder", help="submitit logs (default: OUT/_slurm when OUT is local)")
@@ -83,28 +90,13 @@ def register(sub) -> None:
 
 def cmd_build(args) -> int:
     from .builder import build_split
-    from .executors import LocalExecutor, RayExecutor, SlurmExecutor, threads_per_worker
+    from .executors import make_executor
 
     recipe = load_recipe(args.recipe)
     recipe_text = Path(args.recipe).read_text()
     if args.shards and args.models:
         raise BuildError("give --shards or --models, not both")
-    workers = max(1, args.workers)
-    threads = threads_per_worker(workers, args.threads or recipe.render.threads)
-    if args.executor == "local":
-        executor = LocalExecutor(workers=workers)
-    elif args.executor == "ray":
-        executor = RayExecutor(address=args.ray_address, workers=workers, threads=threads,
-                               gpus=args.gpus, retries=args.retries)
-    else:
-        folder = args.slurm_folder
-        if folder is None:
-            if "://" in args.out:
-                raise BuildError("--executor slurm with a remote --out needs --slurm-folder for its logs")
-            folder = str(Path(args.out) / "_slurm")
-        executor = SlurmExecutor(folder=folder, partition=args.slurm_partition,
-                                 timeout_min=args.slurm_time, cpus=threads, gpus=int(args.gpus),
-                                 retries=args.retries, cluster=args.slurm_cluster)
+    executor, threads = make_executor(args, recipe)
     summary = build_split(recipe, recipe_text, args.out, executor, threads, shards=args.shards,
                           models=args.models, overwrite=args.overwrite,
                           show_progress=not args.no_progress)

@@ -3,6 +3,8 @@
 A shard job is self-contained (recipe, shard index, model specs, output URL), so a local process,
 a Ray task or a Slurm array task runs the same function. It writes, in this order:
 
+0. each model's outcome, checkpointed as it finishes (``checkpoint.ModelCheckpoints``), so a
+   killed job resumes at its first unfinished model; failed models' logs under ``_logs/``;
 1. the tar, streamed under a temporary name, renamed when complete (``shards.write_shard_stream``);
 2. its record ``_shards/shard-NNNNNN.json`` (ShardInfo, per-model stage times, QA figures and
    failures), also atomically.
@@ -21,12 +23,14 @@ import tarfile
 import tempfile
 import time
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 import fsspec
 
 from ..layout import encode_json
 from ..recipe import Recipe
+from .checkpoint import ModelCheckpoints
 from .pipeline import ModelResult, build_model
 from .shards import model_files, shard_name, write_atomic, write_shard_stream
 
@@ -47,6 +51,7 @@ class ShardJob:
     out_url: str
     threads: int = 1
     only_models: frozenset[str] | None = None  # rebuild these; copy the others from the old tar
+    device: str | None = None  # render device the executor's request implies; None: recipe.render.device
 
     @property
     def model_ids(self) -> list[str]:
@@ -73,18 +78,21 @@ def run_shard_job(job: ShardJob, progress=None) -> dict:
     root = root.rstrip("/")
     fs.makedirs(f"{root}/{RECORDS_DIR}", exist_ok=True)
     t_start = time.time()
+    checkpoints = ModelCheckpoints(job.out_url, job.index, job.recipe.hash)  # resume at the first unfinished model
     results: list[ModelResult] = []
     old, old_record = {}, None
     if job.only_models is not None and fs.exists(f"{root}/{shard_name(job.index)}"):
         old = _old_members(fs, f"{root}/{shard_name(job.index)}")
         old_record = read_record(fs, root, job.index)
     with tempfile.TemporaryDirectory(prefix=f"wf100k-shard{job.index:06d}-") as work:
-        with RenderWorker(job.recipe.render, threads=job.threads) as worker:
+        with RenderWorker(job.recipe.render, threads=job.threads, device=job.device) as worker:
             for spec in job.specs:
                 if job.only_models is not None and spec.model_id not in job.only_models \
                         and spec.model_id in old:
                     continue
-                r = build_model(spec, job.recipe, Path(work) / spec.model_id, worker)
+                model_dir = Path(work) / spec.model_id
+                r = checkpoints.build(spec.model_id, model_dir, worker,
+                                      partial(build_model, spec, job.recipe, model_dir, worker))
                 results.append(r)
                 if progress is not None:
                     progress(spec.model_id, r.views, not r.ok)
@@ -120,8 +128,10 @@ def run_shard_job(job: ShardJob, progress=None) -> dict:
         "failures": failures,
         "wall_seconds": time.time() - t_start,
         "host": os.uname().nodename,
+        "render_devices": checkpoints.devices(),
     }
     write_atomic(fs, f"{root}/{record_name(job.index)}", encode_json(record))
+    checkpoints.clear()
     return record
 
 
