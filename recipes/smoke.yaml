@@ -18,3 +18,5 @@ masks:
   min_visible_px: 2
 shards:
   models_per_shard: 2
+resources:
+  mem_gb: 2

@@ -17,7 +17,14 @@ views:
 render:
   samples: 16
   denoise: true
+  device: gpu        # OptiX, else CUDA; a task without a usable GPU fails clearly (docs/cluster.md)
 assets:
   split: train
 shards:
   models_per_shard: 20
+# What one shard task (20 models x 50 views) asks of Ray or Slurm; flags override each.
+resources:
+  threads: 4         # CPU side: CAD, masks, QA, Blender's scene sync
+  mem_gb: 16         # the shard job (~0.5 GiB; shards are streamed) + a Blender child (up to 6 GB)
+  gpus: 1
+  time_min: 240      # a task reaching it is requeued and resumes at its first unfinished model

@@ -30,6 +30,7 @@ import traceback
 from pathlib import Path
 
 from ..errors import RenderError, WireframeError
+from ..proc import die_with_parent
 
 log = logging.getLogger(__name__)
 
@@ -65,7 +66,14 @@ def _drop_blender_script_paths() -> None:
 
 
 def _serve(conn, device: str, threads: int, log_path: str) -> None:
-    """Child main loop: ("render", kwargs) -> ("ok", timings) | ("error", WireframeError)."""
+    """Child main loop: ("render", kwargs) -> ("ok", timings) | ("error", WireframeError).
+
+    Slurm signals every process of a task on time-out (USR2) and preemption (TERM); the child
+    leaves them to its parent, which checkpoints and stops it, so an interrupted model is not
+    recorded as a failed one. It dies with its parent."""
+    die_with_parent()
+    for sig in (signal.SIGUSR2, signal.SIGTERM):
+        signal.signal(sig, signal.SIG_IGN)
     _drop_blender_script_paths()
     fd = os.open(log_path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)  # this child's log only
     os.dup2(fd, 1)

@@ -230,8 +230,7 @@ class SlurmExecutor:
         elif ex.cluster == "local":
             check_fits(self.request, [local_node()], "local submitit cluster")
         params = dict(self.request.slurm_parameters(), slurm_array_parallelism=self.parallelism,
-                      name="wireframe100k", slurm_signal_delay_s=self.signal_delay_s,
-                      local_signal_delay_s=self.signal_delay_s)
+                      name="wireframe100k", slurm_signal_delay_s=self.signal_delay_s)
         if self.partition:
             params["slurm_partition"] = self.partition
         ex.update_parameters(**params)
@@ -265,12 +264,13 @@ class SlurmExecutor:
 def make_executor(args, recipe) -> tuple[object, int]:
     """The executor and render threads per shard job for ``build``'s parsed flags: the local pool
     splits this machine; Ray and Slurm ask the stated ``TaskRequest``."""
-    from .resources import task_request
+    from .resources import check_device, task_request
 
     workers = max(1, args.workers)
     if args.executor == "local":
         threads = threads_per_worker(workers, args.threads or recipe.render.threads)
         gpus = recipe.resources.gpus if args.gpus is None else args.gpus
+        check_device(recipe, gpus)
         return LocalExecutor(workers=workers, gpus=gpus), threads
     req = task_request(recipe, threads=args.threads, mem_gb=args.mem_gb, gpus=args.gpus,
                        time_min=args.time_min)

@@ -67,7 +67,15 @@ def task_request(recipe: Recipe, threads: int = 0, mem_gb: float = 0.0, gpus: in
     if req.cpus < 1 or req.mem_gb <= 0 or req.gpus < 0 or req.time_min < 1:
         raise BuildError(f"a shard task must ask at least 1 CPU, some memory, 0 or more GPUs and a "
                          f"time limit of at least 1 minute; got {req.describe()}, {req.time_min} min")
+    check_device(recipe, req.gpus)
     return req
+
+
+def check_device(recipe: Recipe, gpus: int) -> None:
+    """A recipe that renders on the GPU (``render.device: gpu``) must book GPUs for its tasks."""
+    if recipe.render.device == "gpu" and gpus == 0:
+        raise BuildError("the recipe renders on the GPU (render.device: gpu) but its tasks book none "
+                         "(--gpus 0 or resources.gpus: 0); give --gpus N, or set render.device to cpu or auto")
 
 
 @dataclass(frozen=True)

@@ -129,6 +129,7 @@ def run_shard_job(job: ShardJob, progress=None) -> dict:
         "wall_seconds": time.time() - t_start,
         "host": os.uname().nodename,
         "render_devices": checkpoints.devices(),
+        "models_resumed": checkpoints.restored,  # taken from the checkpoints of an interrupted try
     }
     write_atomic(fs, f"{root}/{record_name(job.index)}", encode_json(record))
     checkpoints.clear()
