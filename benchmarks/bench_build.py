@@ -25,6 +25,7 @@ from pathlib import Path
 from wireframe100k.recipe import load_recipe
 from wireframe100k.split.builder import build_split
 from wireframe100k.split.executors import LocalExecutor, RayExecutor
+from wireframe100k.split.resources import task_request
 
 DETERMINISTIC = ("curves.json", "scene.json", "curves.npz", "view.json")
 
@@ -64,8 +65,8 @@ def timed_ray_build(recipe, text, out: Path, workers: int, warm: bool) -> dict:
     startup = time.perf_counter() - t0
     try:
         t1 = time.perf_counter()
-        build_split(recipe, text, str(out), RayExecutor(workers=workers, threads=1), threads=1,
-                    show_progress=False)
+        build_split(recipe, text, str(out), RayExecutor(request=task_request(recipe, threads=1), workers=workers),
+                    threads=1, show_progress=False)
         build = time.perf_counter() - t1
     finally:
         ray.shutdown()

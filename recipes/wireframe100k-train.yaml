@@ -25,6 +25,6 @@ shards:
 # What one shard task (20 models x 50 views) asks of Ray or Slurm; flags override each.
 resources:
   threads: 4         # CPU side: CAD, masks, QA, Blender's scene sync
-  mem_gb: 16         # the shard job (~0.5 GiB; shards are streamed) + a Blender child (up to 6 GB)
+  mem_gb: 16         # the shard job (one model at a time; shards are streamed) + a Blender child (up to 6 GB)
   gpus: 1
   time_min: 240      # a task reaching it is requeued and resumes at its first unfinished model

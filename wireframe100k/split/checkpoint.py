@@ -152,7 +152,7 @@ class ModelCheckpoints:
         path = f"{self.root}/{model_log_name(self.index, result.model_id)}"
         text = (f"model {result.model_id} failed at stage {f.stage}: {f.error_type}: {f.message}\n"
                 f"host {os.uname().nodename}, pid {os.getpid()}, stage seconds {result.stage_seconds}\n"
-                f"\n--- log records of its stages ---\n{stage_log}"
+                f"\n--- log records of its stages ---\n{stage_log or '(none)'}\n"
                 + (f"\n--- Blender's output while it rendered ---\n{blender_log}" if blender_log else ""))
         self.fs.makedirs(path.rsplit("/", 1)[0], exist_ok=True)
         self._write(path, lambda fh: fh.write(text.encode()))

@@ -13,6 +13,7 @@ import fsspec
 
 from ..errors import BuildError
 from .builder import FAILURES, MANIFEST
+from .checkpoint import LOGS_DIR, WORK_DIR
 from .shard_job import RECORDS_DIR
 from .shards import TMP_MARK
 
@@ -43,6 +44,9 @@ def split_status(url: str) -> dict:
             stage_seconds.update(m["stage_seconds"])
     wall = sum(r["wall_seconds"] for r in records)
     temporaries = [p for p in fs.ls(root, detail=False) if TMP_MARK in p.rsplit("/", 1)[-1]]
+    # per-model progress of unfinished shards, and the kept logs of failed models (checkpoint.py)
+    checkpointed = len(fs.glob(f"{root}/{WORK_DIR}/shard-*/*.json"))
+    failed_logs = len(fs.glob(f"{root}/{LOGS_DIR}/shard-*/*.log"))
     return {
         "dir": url,
         "recipe": manifest["recipe_parsed"]["name"],
@@ -59,6 +63,9 @@ def split_status(url: str) -> dict:
         "views_per_worker_second": views / wall if wall else 0.0,
         "in_progress_temporaries": len(temporaries),
         "failures_file": f"{url.rstrip('/')}/{FAILURES}",
+        "models_checkpointed_in_unfinished_shards": checkpointed,
+        "failed_model_logs": failed_logs,
+        "logs_dir": f"{url.rstrip('/')}/{LOGS_DIR}",
     }
 
 
@@ -78,6 +85,11 @@ def format_status(st: dict) -> str:
         for stage, s in sorted(st["stage_seconds"].items(), key=lambda kv: -kv[1]):
             lines.append(f"    {stage:<8} {s:9.1f} s  {100 * s / total:5.1f} %")
         lines.append(f"  throughput {st['views_per_worker_second']:.3f} views per worker-second")
+    if st.get("failed_model_logs"):
+        lines.append(f"  logs     {st['failed_model_logs']} failed model(s): {st['logs_dir']}/shard-NNNNNN/<model>.log")
+    if st.get("models_checkpointed_in_unfinished_shards"):
+        lines.append(f"  {st['models_checkpointed_in_unfinished_shards']} model(s) checkpointed in unfinished "
+                     "shards (kept by a resumed build)")
     if st["in_progress_temporaries"]:
         lines.append(f"  {st['in_progress_temporaries']} shard(s) being written now")
     return "\n".join(lines)

@@ -1,0 +1,125 @@
+"""Cluster figures: the driver's scheduling overhead per shard on Ray, and the packer's peak memory.
+
+Overhead: the smoke split on a local Ray cluster with one worker of one thread (shards run one
+after another, the worker warmed up first), with one model per shard so that there are several
+shards; per shard, the build's wall time less the shard jobs' own wall times (their records):
+what submitting, waiting, fetching the record and rewriting the manifest cost. Goal: well under 1 %
+of a training shard (3.5 h on CPUs, minutes on a GPU), i.e. under a few seconds.
+
+Packer: ``write_shard_stream`` of synthetic shards of two sizes in a fresh process each; the growth
+of its peak RSS (VmHWM) over the packing, beside what packing the same shard in memory
+(``tar_bytes``, as before streaming) grows. Goal: the same bound at both sizes.
+
+    .venv/bin/python benchmarks/bench_cluster.py [--shard-mb 64 512]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from wireframe100k.recipe import load_recipe
+from wireframe100k.split.builder import build_split
+from wireframe100k.split.executors import RayExecutor
+from wireframe100k.split.resources import task_request
+
+ROOT = Path(__file__).resolve().parents[1]
+
+PACKER = r"""
+import json, os, sys
+from pathlib import Path
+from wireframe100k.split.shards import model_files, tar_bytes, write_shard_stream, write_atomic
+import fsspec
+
+def hwm_mb():
+    for line in open("/proc/self/status"):
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1]) / 1024
+
+root, total_mb, mode = Path(sys.argv[1]), int(sys.argv[2]), sys.argv[3]
+blob = root / "blob.bin"                          # 4 MiB of noise, hard-linked as every member
+with open(blob, "wb") as f:
+    f.write(os.urandom(4 << 20))
+models = []
+for m in range(total_mb // 16):                   # 16 MiB a model: 4 members of 4 MiB
+    d = root / f"m{m:04d}"
+    d.mkdir()
+    for k in range(4):
+        os.link(blob, d / f"v{k:03d}.rgb.png")
+    models.append((f"{m:08d}", d))
+members = [x for mid, d in models for x in model_files(mid, d)]
+before = hwm_mb()
+if mode == "stream":
+    info = write_shard_stream(str(root / "out"), 0, members, [mid for mid, _ in models])
+    size = info.bytes
+else:                                              # the shard held whole, as before streaming
+    data = tar_bytes([(name, path.read_bytes()) for name, path in members])
+    fs = fsspec.filesystem("file")
+    fs.makedirs(str(root / "out"), exist_ok=True)
+    write_atomic(fs, str(root / "out" / "shard-000000.tar"), data)
+    size = len(data)
+print(json.dumps({"shard_mb": round(size / 2**20, 1), "peak_growth_mb": round(hwm_mb() - before, 1)}))
+"""
+
+
+def packer_peak(shard_mb: int, mode: str) -> dict:
+    with tempfile.TemporaryDirectory() as d:
+        p = subprocess.run([sys.executable, "-c", PACKER, d, str(shard_mb), mode], capture_output=True,
+                           text=True, check=True)
+    return json.loads(p.stdout)
+
+
+def _warm_worker() -> int:
+    import os
+
+    import wireframe100k.cad.brep  # noqa: F401  (OCP)
+    import wireframe100k.cad.procedural  # noqa: F401  (cadquery)
+    import wireframe100k.raster.qa  # noqa: F401
+
+    return os.getpid()
+
+
+def scheduling_overhead(shards: int) -> dict:
+    import ray
+
+    recipe = load_recipe(ROOT / "recipes" / "smoke.yaml").with_overrides(
+        source={"count": shards}, shards={"models_per_shard": 1})
+    ray.init(num_cpus=1, num_gpus=0, include_dashboard=False)
+    try:
+        ray.get(ray.remote(num_cpus=1)(_warm_worker).remote())
+        with tempfile.TemporaryDirectory() as d:
+            t = time.perf_counter()
+            build_split(recipe, "(bench_cluster)", d, RayExecutor(request=task_request(recipe, threads=1)),
+                        threads=1, show_progress=False)
+            wall = time.perf_counter() - t
+            records = [json.loads(p.read_text()) for p in sorted(Path(d, "_shards").glob("*.json"))]
+    finally:
+        ray.shutdown()
+    jobs = sum(r["wall_seconds"] for r in records)
+    return {"shards": len(records), "build_wall_s": round(wall, 2), "shard_jobs_wall_s": round(jobs, 2),
+            "overhead_per_shard_s": round((wall - jobs) / len(records), 3)}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--shard-mb", type=int, nargs=2, default=(64, 512))
+    ap.add_argument("--shards", type=int, default=4, help="one-model shards for the overhead figure")
+    args = ap.parse_args()
+    packer = {f"{mb}_mib": {"stream": packer_peak(mb, "stream"), "in_memory": packer_peak(mb, "memory")}
+              for mb in args.shard_mb}
+    print(json.dumps({
+        "benchmark": "cluster: driver scheduling overhead per shard (Ray), packer peak memory",
+        "ray_1_worker_smoke_one_model_shards": scheduling_overhead(args.shards),
+        "overhead_goal_s": "< 5 per shard (training shard: minutes on a GPU, hours on CPUs)",
+        "packer_peak_growth": packer,
+        "packer_goal": "streamed: the same few MiB at every shard size",
+    }, indent=1))
+
+
+if __name__ == "__main__":
+    main()
