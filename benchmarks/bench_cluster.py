@@ -6,9 +6,10 @@ shards; per shard, the build's wall time less the shard jobs' own wall times (th
 what submitting, waiting, fetching the record and rewriting the manifest cost. Goal: well under 1 %
 of a training shard (3.5 h on CPUs, minutes on a GPU), i.e. under a few seconds.
 
-Packer: ``write_shard_stream`` of synthetic shards of two sizes in a fresh process each; the growth
-of its peak RSS (VmHWM) over the packing, beside what packing the same shard in memory
-(``tar_bytes``, as before streaming) grows. Goal: the same bound at both sizes.
+Packer: ``write_shard_stream`` of synthetic shards of two sizes in a fresh process each: its peak
+RSS (VmHWM), the growth of that peak over the packing, and the peak of the Python allocations made
+while packing (tracemalloc), beside the same figures for packing the shard in memory
+(``tar_bytes``, as before streaming). Goal: the same bound at both sizes.
 
     .venv/bin/python benchmarks/bench_cluster.py [--shard-mb 64 512]
 """
@@ -31,7 +32,7 @@ from wireframe100k.split.resources import task_request
 ROOT = Path(__file__).resolve().parents[1]
 
 PACKER = r"""
-import json, os, sys
+import json, os, sys, tracemalloc
 from pathlib import Path
 from wireframe100k.split.shards import model_files, tar_bytes, write_shard_stream, write_atomic
 import fsspec
@@ -54,6 +55,7 @@ for m in range(total_mb // 16):                   # 16 MiB a model: 4 members of
     models.append((f"{m:08d}", d))
 members = [x for mid, d in models for x in model_files(mid, d)]
 before = hwm_mb()
+tracemalloc.start()
 if mode == "stream":
     info = write_shard_stream(str(root / "out"), 0, members, [mid for mid, _ in models])
     size = info.bytes
@@ -63,7 +65,9 @@ else:                                              # the shard held whole, as be
     fs.makedirs(str(root / "out"), exist_ok=True)
     write_atomic(fs, str(root / "out" / "shard-000000.tar"), data)
     size = len(data)
-print(json.dumps({"shard_mb": round(size / 2**20, 1), "peak_growth_mb": round(hwm_mb() - before, 1)}))
+traced_peak = tracemalloc.get_traced_memory()[1] / 2**20
+print(json.dumps({"shard_mb": round(size / 2**20, 1), "peak_rss_mb": round(hwm_mb(), 1),
+                  "peak_rss_growth_mb": round(hwm_mb() - before, 1), "python_alloc_peak_mb": round(traced_peak, 2)}))
 """
 
 

@@ -16,9 +16,10 @@ import fsspec
 from wireframe100k.split.shards import model_files, tar_bytes, write_shard_stream
 
 # Packs ``n`` models of ``files`` files of ``mb`` MiB each (hard links to one file, so the inputs
-# cost no disk) and prints the growth of peak RSS over the packing, in MiB (VmHWM from /proc).
+# cost no disk) and prints, in MiB, the growth of peak RSS over the packing (VmHWM from /proc) and
+# the peak of the Python allocations it made (tracemalloc: where a held shard would show).
 PACKER = r"""
-import json, os, sys
+import json, os, sys, tracemalloc
 from pathlib import Path
 from wireframe100k.split.shards import model_files, write_shard_stream
 
@@ -40,9 +41,12 @@ for m in range(n):
         os.link(blob, d / f"v{k:03d}.rgb.png")
     models.append((f"{m:08d}", d))
 before = hwm_mb()
+tracemalloc.start()
 info = write_shard_stream(str(root / "out"), 0, (x for mid, d in models for x in model_files(mid, d)),
                           [mid for mid, _ in models])
-print(json.dumps({"growth_mb": hwm_mb() - before, "bytes": info.bytes}))
+traced_peak = tracemalloc.get_traced_memory()[1]
+tracemalloc.stop()
+print(json.dumps({"growth_mb": hwm_mb() - before, "traced_peak_mb": traced_peak / 2**20, "bytes": info.bytes}))
 """
 
 
@@ -60,6 +64,7 @@ def test_packer_peak_memory_is_independent_of_shard_size(tmp_path):
     # Holding the shard would grow the peak by at least its size (256 MiB); streaming holds blocks.
     assert large["growth_mb"] < 16, large
     assert abs(large["growth_mb"] - small["growth_mb"]) < 8, (small, large)
+    assert large["traced_peak_mb"] < 2 and small["traced_peak_mb"] < 2, (small, large)
 
 
 def _models(tmp_path: Path) -> list[tuple[str, Path]]:
