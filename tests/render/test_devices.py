@@ -1,6 +1,6 @@
 """Render devices, on a machine without a GPU (this one): the real Blender finds no CUDA or OptiX
 device, so ``gpu`` fails clearly, ``auto`` and ``cpu`` render on the CPU, the device is recorded,
-and each local worker is shown only its own GPUs."""
+and each local worker is shown only its own GPUs. The failed models' logs are kept (``_logs/``)."""
 
 from __future__ import annotations
 
@@ -67,5 +67,15 @@ def test_local_workers_see_only_their_own_gpu_and_record_the_failure(tmp_path, m
         seen |= {g for g in ("'3'", "'5'") if f"CUDA_VISIBLE_DEVICES={g}" in f["message"]}
         assert "'3,5'" not in f["message"]  # a worker never sees the other's GPU
     assert seen <= {"'3'", "'5'"} and seen
-    logs = sorted((out / "_logs").rglob("*.log"))
-    assert len(logs) == 4 and "failed at stage render" in logs[0].read_text()
+    # each failed model's logs are kept under the split, and status points at them
+    logs = sorted(str(x.relative_to(out)) for x in (out / "_logs").rglob("*.log"))
+    assert logs == [f"_logs/shard-00000{i // 2}/proc-00010{i}.log" for i in range(4)]
+    by_id = {f["model_id"]: f for f in failures}
+    text = (out / "_logs/shard-000000/proc-000100.log").read_text()
+    f = by_id["proc-000100"]
+    assert text.startswith(f"model proc-000100 failed at stage render: {f['error_type']}: {f['message']}\n")
+    assert "--- log records of its stages ---" in text
+    st = cli("status", out).stdout
+    assert f"logs     4 failed model(s): {out}/_logs/shard-NNNNNN/<model>.log" in st
+    assert json.loads(cli("status", out, "--json").stdout)["failed_model_logs"] == 4
+    assert not list((out / "_work").glob("shard-*"))  # the work areas went with the shards' records

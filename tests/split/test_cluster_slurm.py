@@ -52,6 +52,7 @@ def test_timed_out_slurm_task_is_requeued_and_finishes_from_its_checkpoint(tmp_p
         summary = build_split(recipe, one_shard.read_text(), str(out), ex, threads=1, show_progress=False)
     finally:
         stop.set()
+        watcher.join(10)
     assert hit, "no model was checkpointed"
     assert summary.shards_lost == [] and summary.shards_built == [0]
     record = json.loads((out / "_shards" / "shard-000000.json").read_text())

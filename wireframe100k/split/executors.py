@@ -104,8 +104,11 @@ class LocalExecutor:
     workers: int = 1
     gpus: int = 0
 
+    def __post_init__(self) -> None:  # too few GPUs is an error before anything is built
+        self.gpu_slots = assign_gpus(self.workers, self.gpus, visible_gpus()) if self.gpus else None
+
     def run(self, jobs: list[ShardJob], progress: Progress) -> Iterator[tuple[ShardJob, object]]:
-        slots = assign_gpus(self.workers, self.gpus, visible_gpus()) if self.gpus else None
+        slots = self.gpu_slots
         ctx = mp.get_context("spawn")
         with ctx.Manager() as manager:
             events = manager.Queue()
