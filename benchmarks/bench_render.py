@@ -51,7 +51,7 @@ def _views_part(args, workdir: Path) -> dict:
                                                         "height": args.resolution})
     mesh, bounds, what = _part(workdir)
     scene = sample_scene(recipe, "bench", bounds)
-    with RenderWorker(recipe.render, threads=args.threads) as w:
+    with RenderWorker(recipe.render, threads=args.threads, device=args.device) as w:
         warmup = recipe.with_overrides(views={"count": 1, "width": 32, "height": 32})
         w.render(mesh, sample_scene(warmup, "bench", bounds), workdir / "warmup")
         t = time.perf_counter()
@@ -60,7 +60,8 @@ def _views_part(args, workdir: Path) -> dict:
     n = args.views
     cycles_reported = r["cycles_sync"] + r["cycles_render"]
     return {
-        "model": what, "views": n, "resolution": args.resolution, "threads": args.threads,
+        "model": what, "views": n, "resolution": args.resolution, "threads": args.threads, "device": r["device"],
+        "views_per_s": n / total,
         "render_settings": scene["render"], "lighting": scene["lighting"]["kind"],
         "per_view_s": {
             "total": total / n, "blender_render_call": r["cycles"] / n,
@@ -104,6 +105,8 @@ def main() -> None:
     ap.add_argument("--memory-resolution", type=int, default=64)
     ap.add_argument("--skip-views", action="store_true", help="only the memory part")
     ap.add_argument("--out", type=Path, help="keep the renders in this folder")
+    ap.add_argument("--device", choices=["cpu", "gpu", "auto"], default="cpu",
+                    help="render device of the timed views (gpu: OptiX, else CUDA)")
     args = ap.parse_args()
     out = {"bench": "render", "cpu_count": os.cpu_count()}
     with tempfile.TemporaryDirectory(prefix="wf100k-bench-render-") as d:
