@@ -9,9 +9,9 @@ next model gets a fresh child. The child's stdout/stderr (Blender's chatter) go 
 whose last lines are quoted when a child dies; ``model_log`` is what it wrote while the last model
 rendered, which the shard job keeps under the split's ``_logs/`` when that model fails.
 
-Devices: the child picks its render device once, at start (``engine.select_device``: OptiX, else
-CUDA, among the GPUs its ``CUDA_VISIBLE_DEVICES`` shows); a ``gpu`` request without a usable GPU
-fails every render of this worker with the same clear error, without starting Blender again.
+Devices: the child checks its render device when it starts (``engine.select_device``: OptiX,
+else CUDA, among the GPUs its ``CUDA_VISIBLE_DEVICES`` shows); a ``gpu`` request without a usable
+GPU fails every render of this worker with the same clear error, without starting Blender again.
 """
 
 from __future__ import annotations

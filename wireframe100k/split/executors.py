@@ -47,9 +47,9 @@ def threads_per_worker(workers: int, requested: int = 0) -> int:
     return max(1, (os.cpu_count() or 1) // max(1, workers))
 
 
-def _on_device(job: ShardJob, req: TaskRequest | None) -> ShardJob:
+def _on_device(job: ShardJob, req: TaskRequest) -> ShardJob:
     """The job to submit: rendering on the GPU when the request books GPUs."""
-    return job if req is None or req.device is None else dataclasses.replace(job, device=req.device)
+    return job if req.device is None else dataclasses.replace(job, device=req.device)
 
 
 # errno values of storage and network errors that a later try may not meet again
