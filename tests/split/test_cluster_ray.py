@@ -75,7 +75,7 @@ def test_killed_ray_worker_resumes_its_shard_from_checkpoints(tmp_path):
     assert sorted(record["models"]) == ["proc-000100", "proc-000101"]
     assert record["host"] and killed["pid"] != os.getpid()
     assert record["models"][killed["model_id"]]["stage_seconds"]["render"] == killed["stage_seconds"]["render"]
-    assert record["render_devices"] == ["CPU"]
+    assert record["render_devices"] == ["CPU"] and {m["device"] for m in record["models"].values()} == {"CPU"}
     report = verify_split(str(out), qa=False)
     assert report["ok"], report
     ids = []

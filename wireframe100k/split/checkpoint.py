@@ -87,7 +87,7 @@ class ModelCheckpoints:
         self.dir = f"{self.root}/{WORK_DIR}/{shard_name(index)[:-4]}"
         self.restored: list[str] = []  # model ids taken from checkpoints by this job
         self.built: list[str] = []  # model ids built (and checkpointed) by this job
-        self._devices: set[str] = set()
+        self._device_of: dict[str, str] = {}  # model id -> the Cycles backend that rendered it
 
     def _write(self, path: str, write: Callable) -> None:
         tmp = f"{path}{TMP_MARK}{uuid.uuid4().hex[:8]}"
@@ -111,7 +111,7 @@ class ModelCheckpoints:
         if meta is None:
             return None
         if meta.get("device"):
-            self._devices.add(meta["device"])
+            self._device_of[model_id] = meta["device"]
         self.restored.append(model_id)
         if meta["failure"] is not None:
             return ModelResult(model_id, None, stage_seconds=meta["stage_seconds"],
@@ -143,7 +143,7 @@ class ModelCheckpoints:
                 "host": os.uname().nodename, "pid": os.getpid(), "time": time.time()}
         self._write(f"{self.dir}/{result.model_id}.json", lambda f: f.write(encode_json(meta)))
         if device:
-            self._devices.add(device)
+            self._device_of[result.model_id] = device
         self.built.append(result.model_id)
 
     def keep_log(self, result: ModelResult, stage_log: str, blender_log: str) -> str:
@@ -174,9 +174,14 @@ class ModelCheckpoints:
         self.save(result, device)
         return result
 
+    def device_of(self, model_id: str) -> str | None:
+        """The render device of a model of this job (``CPU``, ``OPTIX``, ``CUDA``, ...); None if
+        it was not rendered."""
+        return self._device_of.get(model_id)
+
     def devices(self) -> list[str]:
-        """The render devices of this shard's models (``CPU``, ``OPTIX``, ``CUDA``, ...)."""
-        return sorted(self._devices)
+        """The render devices of this shard's models."""
+        return sorted(set(self._device_of.values()))
 
     def clear(self) -> None:
         """Remove the work area (once the shard's record is written)."""

@@ -115,8 +115,8 @@ def run_shard_job(job: ShardJob, progress=None) -> dict:
                 r.stage_seconds["pack"] = pack_seconds / max(1, len(packed))
             if r.model_dir is not None:
                 shutil.rmtree(r.model_dir, ignore_errors=True)
-    models = {r.model_id: {"stage_seconds": r.stage_seconds, "views": r.views, "qa": r.qa}
-              for r in results if r.ok}
+    models = {r.model_id: {"stage_seconds": r.stage_seconds, "views": r.views, "qa": r.qa,
+                           "device": checkpoints.device_of(r.model_id)} for r in results if r.ok}
     failures = [r.failure.to_dict() for r in results if not r.ok]
     if old_record is not None:  # models copied from the old tar keep their old figures
         models = {**{m: v for m, v in old_record["models"].items() if m not in built}, **models}
