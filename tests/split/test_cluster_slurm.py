@@ -18,6 +18,7 @@ from wireframe100k.split.builder import build_split
 from wireframe100k.split.checkpoint import WORK_DIR
 from wireframe100k.split.executors import SlurmExecutor
 from wireframe100k.split.resources import TaskRequest
+from wireframe100k.split.status import format_status, split_status
 from wireframe100k.split.verify import verify_split
 
 from .conftest import SMOKE
@@ -43,7 +44,7 @@ def test_timed_out_slurm_task_is_requeued_and_finishes_from_its_checkpoint(tmp_p
     hit: dict = {}
     stop = threading.Event()
     # with a time limit of at most 10 min submitit counts any USR2 as a time-out, not a preemption
-    ex = SlurmExecutor(folder=str(tmp_path / "slurm"), cluster="local", retries=2, poll_seconds=0.5,
+    ex = SlurmExecutor(folder=str(out / "_slurm"), cluster="local", retries=2, poll_seconds=0.5,
                        request=TaskRequest(cpus=1, mem_gb=1, gpus=0, time_min=10))
     watcher = threading.Thread(target=signal_at_first_checkpoint, args=(out, signal.SIGUSR2, hit, stop),
                                daemon=True)
@@ -58,7 +59,9 @@ def test_timed_out_slurm_task_is_requeued_and_finishes_from_its_checkpoint(tmp_p
     record = json.loads((out / "_shards" / "shard-000000.json").read_text())
     assert record["models_resumed"] == [hit["model_id"]]
     assert sorted(record["models"]) == ["proc-000100", "proc-000101"]
-    logs = "".join(p.read_text() for p in sorted((tmp_path / "slurm").rglob("*_log.*")))
+    logs = "".join(p.read_text() for p in sorted((out / "_slurm").rglob("*_log.*")))
     assert "this job is timed-out" in logs and "Requeued job" in logs
     assert "time-out or preemption; requeued" in logs
     assert verify_split(str(out), qa=False)["ok"]
+    st = split_status(str(out))
+    assert st["slurm_logs_dir"] == f"{out}/_slurm" and f"Slurm task logs: {out}/_slurm/" in format_status(st)

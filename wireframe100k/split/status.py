@@ -66,6 +66,7 @@ def split_status(url: str) -> dict:
         "models_checkpointed_in_unfinished_shards": checkpointed,
         "failed_model_logs": failed_logs,
         "logs_dir": f"{url.rstrip('/')}/{LOGS_DIR}",
+        "slurm_logs_dir": f"{url.rstrip('/')}/_slurm" if fs.exists(f"{root}/_slurm") else None,
     }
 
 
@@ -87,6 +88,8 @@ def format_status(st: dict) -> str:
         lines.append(f"  throughput {st['views_per_worker_second']:.3f} views per worker-second")
     if st.get("failed_model_logs"):
         lines.append(f"  logs     {st['failed_model_logs']} failed model(s): {st['logs_dir']}/shard-NNNNNN/<model>.log")
+    if st.get("slurm_logs_dir"):
+        lines.append(f"  Slurm task logs: {st['slurm_logs_dir']}/<job>_<task>_log.out|err")
     if st.get("models_checkpointed_in_unfinished_shards"):
         lines.append(f"  {st['models_checkpointed_in_unfinished_shards']} model(s) checkpointed in unfinished "
                      "shards (kept by a resumed build)")
