@@ -199,7 +199,7 @@ class ResourcesConfig(_Section):
     threads: int = Field(default=4, ge=1, description="CPUs (Cycles threads) per shard task on Ray and "
                          "Slurm when render.threads is 0; never the driver's core count")
     mem_gb: float = Field(default=8.0, gt=0, description="memory per shard task, GiB: the shard job "
-                          "(about 0.5 GiB) and its Blender child (up to render.worker_memory_mb)")
+                          "(one model at a time) and its Blender child (up to render.worker_memory_mb)")
     gpus: int = Field(default=0, ge=0, description="GPUs per shard task; > 0 renders on them (OptiX, "
                       "else CUDA) and fails where none is usable")
     time_min: int = Field(default=240, ge=1, description="Slurm time limit per shard task, minutes; a "

@@ -86,7 +86,6 @@ class ModelCheckpoints:
         self.recipe_hash = recipe_hash
         self.dir = f"{self.root}/{WORK_DIR}/{shard_name(index)[:-4]}"
         self.restored: list[str] = []  # model ids taken from checkpoints by this job
-        self.built: list[str] = []  # model ids built (and checkpointed) by this job
         self._device_of: dict[str, str] = {}  # model id -> the Cycles backend that rendered it
 
     def _write(self, path: str, write: Callable) -> None:
@@ -144,7 +143,6 @@ class ModelCheckpoints:
         self._write(f"{self.dir}/{result.model_id}.json", lambda f: f.write(encode_json(meta)))
         if device:
             self._device_of[result.model_id] = device
-        self.built.append(result.model_id)
 
     def keep_log(self, result: ModelResult, stage_log: str, blender_log: str) -> str:
         """Write a failed model's logs to ``_logs/``; returns the file's path."""
