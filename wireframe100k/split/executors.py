@@ -36,8 +36,8 @@ def threads_per_worker(workers: int, requested: int = 0) -> int:
 
 # --- local -------------------------------------------------------------------------------------
 
-def _local_job(job: ShardJob, events) -> dict:
-    return run_shard_job(job, progress=lambda m, v, failed: events.put((m, v, failed)))
+def _local_job(task, job, events) -> dict:
+    return task(job, progress=lambda m, v, failed: events.put((m, v, failed)))
 
 
 @dataclass
@@ -45,6 +45,7 @@ class LocalExecutor:
     """A pool of ``workers`` processes, each building one shard at a time."""
 
     workers: int = 1
+    task: Callable = run_shard_job  # job, progress -> record; the survey runs its own
 
     def run(self, jobs: list[ShardJob], progress: Progress) -> Iterator[tuple[ShardJob, object]]:
         ctx = mp.get_context("spawn")
@@ -52,7 +53,7 @@ class LocalExecutor:
             events = manager.Queue()
             with ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx,
                                      initializer=die_with_parent) as pool:
-                pending = {pool.submit(_local_job, job, events): job for job in jobs}
+                pending = {pool.submit(_local_job, self.task, job, events): job for job in jobs}
                 while pending:
                     done, _ = wait(pending, timeout=0.5, return_when=FIRST_COMPLETED)
                     _drain(events, progress)
@@ -88,6 +89,7 @@ class RayExecutor:
     threads: int = 1
     gpus: float = 0.0
     retries: int = 3
+    task: Callable = run_shard_job
 
     def run(self, jobs: list[ShardJob], progress: Progress) -> Iterator[tuple[ShardJob, object]]:
         try:
@@ -103,7 +105,7 @@ class RayExecutor:
                          include_dashboard=False, log_to_driver=False)
         try:
             task = ray.remote(num_cpus=self.threads, num_gpus=self.gpus, max_retries=self.retries,
-                              retry_exceptions=False)(run_shard_job)
+                              retry_exceptions=False)(self.task)
             refs = {task.remote(job): job for job in jobs}
             while refs:
                 done, _ = ray.wait(list(refs), num_returns=1)
@@ -147,6 +149,7 @@ class SlurmExecutor:
     parallelism: int = 256
     cluster: str | None = None
     poll_seconds: float = 2.0
+    task: Callable = run_shard_job
 
     def _executor(self):
         try:
@@ -167,7 +170,7 @@ class SlurmExecutor:
         Path(self.folder).mkdir(parents=True, exist_ok=True)
         ex = self._executor()
         attempts = {job.index: 0 for job in jobs}
-        running = dict(zip(ex.map_array(run_shard_job, jobs), jobs))
+        running = dict(zip(ex.map_array(self.task, jobs), jobs))
         while running:
             time.sleep(self.poll_seconds)
             for sjob in [j for j in running if j.done()]:
@@ -179,7 +182,7 @@ class SlurmExecutor:
                     if attempts[job.index] <= self.retries:
                         log.warning("shard %d failed on Slurm (%s); resubmitting (%d/%d)",
                                     job.index, type(e).__name__, attempts[job.index], self.retries)
-                        running[ex.submit(run_shard_job, job)] = job
+                        running[ex.submit(self.task, job)] = job
                     else:
                         yield job, e
                     continue

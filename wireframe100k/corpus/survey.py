@@ -1,0 +1,224 @@
+"""``abc survey``: one row per ABC stat file (a model's part), from the stat files alone.
+
+A chunk is one job (``SurveyJob``), run on the build's executors (local, Ray, Slurm) and written
+as ``<out>/chunk-<chunk>.parquet`` under a temporary name, then renamed; a chunk whose file
+exists is skipped, so a survey is resumed by running it again. ``read_survey`` reads a survey
+folder (or one Parquet file) back as a ``pyarrow.Table`` sorted by (model_id, part).
+
+Columns (``SCHEMA``): ids (``model_id``, ``chunk``, ``part``: the part index of
+``<id>_<hash>_stats_<part>.yml``, ``hash``), ABC's counts (``n_edges`` = ``#edges``, ``n_faces``,
+``n_parts`` = ``#parts``: solids of the part, ``n_sharp``, ``n_surfs``, ``n_verts``), curve types
+counted (``n_line``, ``n_circle``, ``n_ellipse``, ``n_bspline``, ``n_other_curve``) and
+``curve_types`` (the sorted distinct ABC names, comma-joined), surface types alike, the bbox in
+ABC's CAD units (``bbox_min_{x,y,z}``, ``size_{x,y,z}``, ``diag``), ``side_ratio`` (smallest /
+largest bbox side, 0 for a flat part), file sizes in bytes of the same part's files beside it
+(``stat_bytes``, ``step_bytes``, ``feat_bytes``, ``obj_bytes``; null when absent), and ``error``
+(null, or why the stat file could not be read: such a row fails its model, not the survey).
+
+The optional STEP pass of the issue (does it read with OCP, one solid, mesh size) is not built.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import re
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import yaml
+
+from .errors import CorpusError
+
+log = logging.getLogger(__name__)
+
+CURVE_TYPES = {"Line": "n_line", "Circle": "n_circle", "Ellipse": "n_ellipse", "BSpline": "n_bspline"}
+SURFACE_TYPES = {"Plane": "n_plane", "Cylinder": "n_cylinder", "Cone": "n_cone", "Sphere": "n_sphere",
+                 "Torus": "n_torus", "BSpline": "n_bspline_surf"}
+COUNTS = {"#edges": "n_edges", "#faces": "n_faces", "#parts": "n_parts", "#sharp": "n_sharp",
+          "#surfs": "n_surfs", "#verts": "n_verts"}
+_STAT = re.compile(r"^(?P<id>\d+)_(?P<hash>[0-9a-fA-F]+)_stats_(?P<part>\d+)\.yml$")
+_FILE = re.compile(r"^(?P<id>\d+)_(?P<hash>[0-9a-fA-F]+)_(?P<what>step|features|trimesh)_(?P<part>\d+)\.\w+$")
+_SIZE_COLUMNS = {"step": "step_bytes", "features": "feat_bytes", "trimesh": "obj_bytes"}
+
+
+def _schema():
+    import pyarrow as pa
+
+    ints = [*COUNTS.values(), *CURVE_TYPES.values(), "n_other_curve", *SURFACE_TYPES.values(), "n_other_surf"]
+    floats = ["bbox_min_x", "bbox_min_y", "bbox_min_z", "size_x", "size_y", "size_z", "diag", "side_ratio"]
+    return pa.schema(
+        [pa.field(n, pa.string()) for n in ("model_id", "chunk", "part", "hash")]
+        + [pa.field(n, pa.int64()) for n in ints]
+        + [pa.field("curve_types", pa.string()), pa.field("surface_types", pa.string())]
+        + [pa.field(n, pa.float64()) for n in floats]
+        + [pa.field(n, pa.int64()) for n in ("stat_bytes", *_SIZE_COLUMNS.values())]
+        + [pa.field("error", pa.string())])
+
+
+def _int(value, key: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+        raise ValueError(f"'{key}' must be a count, got {value!r}")
+    return value
+
+
+def stat_row(path: Path, chunk: str, sizes: dict[tuple[str, str], int] | None = None) -> dict:
+    """The survey row of one stat file. A file that cannot be read gives a row with ``error`` set."""
+    path = Path(path)
+    m = _STAT.match(path.name)
+    if m is None:
+        raise CorpusError("not an ABC stat file name (<id>_<hash>_stats_<part>.yml)", path=path, stage="survey")
+    row: dict = dict.fromkeys(_schema().names)
+    row.update(model_id=m["id"], chunk=chunk, part=m["part"], hash=m["hash"].lower())
+    sizes = sizes if sizes is not None else _folder_sizes(path.parent)
+    row["stat_bytes"] = sizes.get(("stats", m["part"]))
+    for what, col in _SIZE_COLUMNS.items():
+        row[col] = sizes.get((what, m["part"]))
+    try:
+        data = yaml.load(path.read_bytes(), Loader=yaml.CSafeLoader)
+        if not isinstance(data, dict):
+            raise ValueError("not a YAML mapping")
+        for key, col in COUNTS.items():
+            row[col] = _int(data.get(key), key)
+        for key, names, other in (("curves", CURVE_TYPES, "n_other_curve"), ("surfs", SURFACE_TYPES, "n_other_surf")):
+            items = data.get(key) or []
+            if not isinstance(items, list) or not all(isinstance(t, str) for t in items):
+                raise ValueError(f"'{key}' must be a list of type names")
+            for col in names.values():
+                row[col] = 0
+            row[other] = 0
+            for t in items:
+                row[names.get(t, other)] += 1
+            row["curve_types" if key == "curves" else "surface_types"] = ",".join(sorted(set(items)))
+        bbox = data.get("bbox")
+        if not isinstance(bbox, list) or len(bbox) != 9 or not all(isinstance(v, (int, float)) for v in bbox):
+            raise ValueError("'bbox' must be 9 numbers (min xyz, max xyz, sides)")
+        row.update(bbox_min_x=float(bbox[0]), bbox_min_y=float(bbox[1]), bbox_min_z=float(bbox[2]),
+                   size_x=float(bbox[6]), size_y=float(bbox[7]), size_z=float(bbox[8]))
+        sides = sorted(float(v) for v in bbox[6:9])
+        row["side_ratio"] = sides[0] / sides[2] if sides[2] > 0 else 0.0
+        row["diag"] = float(data.get("diag", sum(s * s for s in sides) ** 0.5))
+    except (OSError, yaml.YAMLError, ValueError, TypeError) as e:
+        for col in row:
+            if col not in ("model_id", "chunk", "part", "hash", "stat_bytes", *_SIZE_COLUMNS.values()):
+                row[col] = None
+        row["error"] = f"{path.name}: {' '.join(str(e).split())}"
+    return row
+
+
+def _folder_sizes(folder: Path) -> dict[tuple[str, str], int]:
+    """(what, part) -> bytes of the ABC files in a model folder (one ``scandir``)."""
+    out = {}
+    with os.scandir(folder) as it:
+        for e in it:
+            m = _FILE.match(e.name) or _STAT.match(e.name)
+            if m is not None:
+                what = m.groupdict().get("what", "stats")
+                out[(what, m["part"])] = e.stat().st_size
+    return out
+
+
+def survey_chunk(chunk_dir: Path) -> list[dict]:
+    """Rows of every stat file of one chunk folder (``<chunk>/<model id>/*_stats_*.yml``), sorted."""
+    chunk_dir = Path(chunk_dir)
+    if not chunk_dir.is_dir():
+        raise CorpusError("ABC chunk folder not found", path=chunk_dir, stage="survey")
+    rows = []
+    for folder in sorted(p for p in chunk_dir.iterdir() if p.is_dir()):
+        sizes = _folder_sizes(folder)
+        for stat in sorted(folder.glob("*_stats_*.yml")):
+            rows.append(stat_row(stat, chunk_dir.name, sizes))
+    return rows
+
+
+def chunk_table_path(out: Path, chunk: str) -> Path:
+    return Path(out) / f"chunk-{chunk}.parquet"
+
+
+def write_rows(rows: list[dict], path: Path) -> None:
+    """Rows as one Parquet file, written aside and renamed (a reader sees all of it or nothing)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    schema = _schema()
+    table = pa.Table.from_pylist(rows, schema=schema) if rows else schema.empty_table()
+    tmp = path.with_name(f"{path.name}.tmp-{os.getpid()}")
+    pq.write_table(table, tmp)
+    os.replace(tmp, path)
+
+
+@dataclass(frozen=True)
+class SurveyJob:
+    """One chunk to survey; picklable for the executors (``index`` numbers the job)."""
+
+    index: int
+    root: str
+    chunk: str
+    out: str
+
+
+def run_survey_job(job: SurveyJob, progress=None) -> dict:
+    """Survey one chunk into its Parquet file and return a record the executors understand
+    (``models``, ``failures``: rows whose stat file could not be read)."""
+    t0 = time.time()
+    rows = survey_chunk(Path(job.root) / job.chunk)
+    write_rows(rows, chunk_table_path(Path(job.out), job.chunk))
+    failures = [{"model_id": r["model_id"], "stage": "survey", "error_type": "StatError", "message": r["error"]}
+                for r in rows if r["error"]]
+    bad = {f["model_id"] for f in failures}
+    models = {r["model_id"]: {"views": 0} for r in rows if r["model_id"] not in bad}
+    if progress is not None:
+        for m in models:
+            progress(m, 0, False)
+        for f in failures:
+            progress(f["model_id"], 0, True)
+    return {"chunk": job.chunk, "rows": len(rows), "models": models, "failures": failures,
+            "wall_seconds": time.time() - t0}
+
+
+def survey_jobs(root, chunks: list[str] | None, out) -> tuple[list[SurveyJob], list[str]]:
+    """(jobs for the chunks not surveyed yet, chunks skipped as done). ``chunks=None``: every chunk folder."""
+    root, out = Path(root), Path(out)
+    if not root.is_dir():
+        raise CorpusError("ABC root is not a folder", path=root, stage="survey")
+    if not chunks:
+        chunks = sorted(p.name for p in root.iterdir() if p.is_dir() and not p.name.startswith("_"))
+    out.mkdir(parents=True, exist_ok=True)
+    for stale in out.glob("*.parquet.tmp-*"):  # left by a killed job
+        stale.unlink()
+    jobs, skipped = [], []
+    for i, chunk in enumerate(chunks):
+        if chunk_table_path(out, chunk).is_file():
+            skipped.append(chunk)
+        else:
+            jobs.append(SurveyJob(i, str(root), chunk, str(out)))
+    return jobs, skipped
+
+
+def run_survey(root, out, executor, chunks: list[str] | None = None, progress=None) -> dict:
+    """Survey the chunks of ``root`` not surveyed yet into ``out`` on ``executor`` (a
+    ``split.executors`` executor whose ``task`` is ``run_survey_job``). Returns a summary."""
+    jobs, skipped = survey_jobs(root, chunks, out)
+    summary = {"surveyed": [], "skipped": skipped, "lost": {}, "rows": 0, "unreadable": 0}
+    for job, outcome in executor.run(jobs, progress or (lambda *a: None)):
+        if isinstance(outcome, Exception):
+            summary["lost"][job.chunk] = f"{type(outcome).__name__}: {outcome}"
+            continue
+        summary["surveyed"].append(job.chunk)
+        summary["rows"] += outcome["rows"]
+        summary["unreadable"] += len(outcome["failures"])
+    return summary
+
+
+def read_survey(path):
+    """A survey folder (its ``chunk-*.parquet``) or one Parquet file, as a table sorted by (model_id, part)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    path = Path(path)
+    files = sorted(path.glob("chunk-*.parquet")) if path.is_dir() else [path]
+    if not files or not all(f.is_file() for f in files):
+        raise CorpusError("no survey here (run 'wireframe100k abc survey')", path=path, stage="select")
+    table = pa.concat_tables([pq.read_table(f, schema=_schema()) for f in files])
+    return table.sort_by([("model_id", "ascending"), ("part", "ascending")])
