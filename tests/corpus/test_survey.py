@@ -1,0 +1,65 @@
+"""abc survey: rows equal the stat file's facts (the real fixture), resumable per chunk, a corrupt
+stat file fails its row only; run on the build's local executor."""
+
+from __future__ import annotations
+
+import shutil
+
+import pytest
+import yaml
+
+from tests.conftest import ABC_SAMPLE
+from wireframe100k.corpus.survey import chunk_table_path, read_survey, run_survey, run_survey_job, stat_row
+from wireframe100k.split.executors import LocalExecutor
+
+STATS = next(ABC_SAMPLE.glob("*_stats_000.yml"))
+STEP = next(ABC_SAMPLE.glob("*_step_000.step"))
+
+
+@pytest.fixture
+def abc_root(tmp_path):
+    """abc_0001 with the fixture (stats + STEP) and a model whose stat file is corrupt."""
+    model = tmp_path / "abc" / "abc_0001" / "00000050"
+    model.mkdir(parents=True)
+    shutil.copy(STATS, model)
+    shutil.copy(STEP, model)
+    bad = tmp_path / "abc" / "abc_0001" / "00010003"
+    bad.mkdir()
+    (bad / "00010003_00ff_stats_000.yml").write_text("'#edges': [unclosed\n")
+    return tmp_path / "abc"
+
+
+def test_row_equals_the_stat_file():
+    row = stat_row(STATS, "abc_0000")
+    facts = yaml.load(STATS.read_text(), Loader=yaml.CSafeLoader)
+    assert row["error"] is None
+    assert (row["model_id"], row["part"], row["hash"]) == ("00000050", "000", "80d90bfdd2e74e709956122a")
+    assert (row["n_edges"], row["n_sharp"], row["n_parts"], row["n_faces"], row["n_surfs"]) == (106, 77, 3, 44694, 43)
+    # the fixture README's census of the same curves: 52 lines, 47 circles, 7 B-splines
+    assert (row["n_line"], row["n_circle"], row["n_bspline"], row["n_ellipse"], row["n_other_curve"]) == (52, 47, 7, 0, 0)
+    assert row["curve_types"] == "BSpline,Circle,Line" and row["surface_types"] == "Cylinder,Plane"
+    assert row["n_plane"] + row["n_cylinder"] == 43 and row["n_plane"] == facts["surfs"].count("Plane")
+    assert (row["size_x"], row["size_y"], row["size_z"]) == tuple(facts["bbox"][6:9])
+    assert row["bbox_min_x"] == facts["bbox"][0] and row["diag"] == facts["diag"]
+    assert row["side_ratio"] == pytest.approx(3.175557305843663 / 64.71956549670395)
+    assert row["stat_bytes"] == STATS.stat().st_size and row["step_bytes"] == STEP.stat().st_size
+    assert row["feat_bytes"] == (ABC_SAMPLE / STATS.name.replace("stats", "features")).stat().st_size
+
+
+def test_survey_on_the_local_executor_resumes_per_chunk(abc_root, tmp_path):
+    out = tmp_path / "survey"
+    executor = LocalExecutor(workers=1, task=run_survey_job)
+    seen = []
+    s = run_survey(abc_root, out, executor, progress=lambda m, v, failed: seen.append((m, failed)))
+    assert s["surveyed"] == ["abc_0001"] and s["rows"] == 2 and s["unreadable"] == 1 and s["lost"] == {}
+    assert sorted(seen) == [("00000050", False), ("00010003", True)]
+    table = read_survey(out)
+    assert table.column("model_id").to_pylist() == ["00000050", "00010003"]
+    good, bad = table.to_pylist()
+    assert good == {**stat_row(abc_root / "abc_0001" / "00000050" / STATS.name, "abc_0001")}
+    assert good["step_bytes"] == STEP.stat().st_size and good["feat_bytes"] is None  # no features copied
+    assert bad["n_edges"] is None and bad["error"].startswith("00010003_00ff_stats_000.yml: ")
+    mtime = chunk_table_path(out, "abc_0001").stat().st_mtime_ns
+    again = run_survey(abc_root, out, executor)
+    assert again["skipped"] == ["abc_0001"] and again["surveyed"] == []
+    assert chunk_table_path(out, "abc_0001").stat().st_mtime_ns == mtime
