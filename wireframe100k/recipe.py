@@ -29,6 +29,41 @@ def _range(lo: float, hi: float):
     return Field(default=(lo, hi), description="[min, max]")
 
 
+class DedupeConfig(_Section):
+    """Near-duplicates in an ABC selection (wireframe100k/corpus/dedupe.py, docs/abc.md): models whose
+    stat signatures agree (curve and surface type counts equal, sorted bbox sides within
+    ``side_tolerance``) are compared by the Chamfer distance of their normalised curve samples
+    under the 48 axis-aligned rotations and reflections; below ``chamfer_threshold`` they are
+    duplicates. A model whose files are absent is judged by its signature alone."""
+
+    enabled: bool = True
+    against: str | None = Field(default="abc-nef", description="test objects no selected model may "
+                                "duplicate: a shipped id list name or an 'ID [PART]' file; null: none")
+    within: bool = Field(default=True, description="also drop duplicates of models already selected")
+    side_tolerance: float = Field(default=0.02, ge=0, description="signature: bbox side ratios within this")
+    chamfer_threshold: float = Field(default=0.01, gt=0, description="fraction of the largest bbox side")
+    samples: int = Field(default=2000, ge=100, description="curve points per model for the Chamfer check")
+
+
+class SelectConfig(_Section):
+    """Which surveyed ABC models a split takes (wireframe100k/corpus/select.py): filters on the survey
+    table's columns ([min, max], inclusive; null: no filter), then dedupe, then ``count`` models in
+    the order of a hash of (recipe seed, model id). Written beside the split with every rejection's
+    reason."""
+
+    survey: str = Field(description="survey folder or Parquet file of 'wireframe100k abc survey'")
+    curves: tuple[int, int] | None = Field(default=None, description="ABC #edges")
+    sharp: tuple[int, int] | None = Field(default=None, description="ABC #sharp")
+    parts: tuple[int, int] | None = Field(default=None, description="ABC #parts (solids)")
+    curve_types: list[str] | None = Field(default=None, description="allowed ABC curve types, e.g. "
+                                          "[Line, Circle, BSpline]; a model with another is rejected")
+    side_ratio: tuple[float, float] | None = Field(default=None, description="smallest / largest bbox side")
+    step_mb: tuple[float, float] | None = Field(default=None, description="STEP file size, MB (1e6 bytes)")
+    needs_step: bool = Field(default=True, description="reject models without a STEP file")
+    dedupe: DedupeConfig = DedupeConfig()
+    count: int | None = Field(default=None, ge=1, description="exactly this many models (an error if fewer pass)")
+
+
 class SourceConfig(_Section):
     """Where the models come from.
 
@@ -45,11 +80,18 @@ class SourceConfig(_Section):
     chunks: list[str] = Field(default_factory=list)
     ids_file: str | None = Field(default=None, description="a text file of model ids, one a line")
     limit: int | None = Field(default=None, ge=1, description="at most this many models")
+    ids_list: str | None = Field(default=None, description="a shipped 'ID [PART]' list instead of "
+                                 "ids_file: 'abc-nef' (the ABC-NEF test objects with their part index)")
+    select: SelectConfig | None = Field(default=None, description="abc: choose models from a survey")
 
     @model_validator(mode="after")
     def _needs_path(self):
         if self.kind in ("step_dir", "abc") and not self.path:
             raise ValueError(f"source.path is required when source.kind is {self.kind!r}")
+        if self.select is not None and self.kind != "abc":
+            raise ValueError("source.select needs source.kind 'abc'")
+        if self.ids_list and self.ids_file:
+            raise ValueError("give source.ids_list or source.ids_file, not both")
         return self
 
 

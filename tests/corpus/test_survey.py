@@ -36,7 +36,8 @@ def test_row_equals_the_stat_file():
     assert (row["model_id"], row["part"], row["hash"]) == ("00000050", "000", "80d90bfdd2e74e709956122a")
     assert (row["n_edges"], row["n_sharp"], row["n_parts"], row["n_faces"], row["n_surfs"]) == (106, 77, 3, 44694, 43)
     # the fixture README's census of the same curves: 52 lines, 47 circles, 7 B-splines
-    assert (row["n_line"], row["n_circle"], row["n_bspline"], row["n_ellipse"], row["n_other_curve"]) == (52, 47, 7, 0, 0)
+    counts = (row["n_line"], row["n_circle"], row["n_bspline"], row["n_ellipse"], row["n_other_curve"])
+    assert counts == (52, 47, 7, 0, 0)
     assert row["curve_types"] == "BSpline,Circle,Line" and row["surface_types"] == "Cylinder,Plane"
     assert row["n_plane"] + row["n_cylinder"] == 43 and row["n_plane"] == facts["surfs"].count("Plane")
     assert (row["size_x"], row["size_y"], row["size_z"]) == tuple(facts["bbox"][6:9])

@@ -104,13 +104,15 @@ def spec_from_input(text: str, mesh: str | None = None) -> ModelSpec:
                    "or procedural:<seed>", path=path)
 
 
-def _read_ids(path) -> list[str]:
-    p = Path(path)
+def _read_ids(path) -> dict[str, str | None]:
+    """``ID`` or ``ID PART`` lines: model id -> the part index to build (None: the first part)."""
+    from ..corpus.errors import CorpusError
+    from ..corpus.lists import read_id_list
+
     try:
-        lines = p.read_text().splitlines()
-    except FileNotFoundError:
-        raise CadError("ids file not found", path=p) from None
-    return [s.strip() for s in lines if s.strip() and not s.strip().startswith("#")]
+        return dict(read_id_list(path))
+    except CorpusError as e:  # a recipe's list is the source's input: report it as cad's
+        raise CadError(e.message, path=e.path) from None
 
 
 def _step_dir(root: Path) -> list[ModelSpec]:
@@ -126,26 +128,28 @@ def _step_dir(root: Path) -> list[ModelSpec]:
     return list(specs.values())
 
 
-def _first(folder: Path, what: str, suffixes) -> Path | None:
-    hits = sorted(p for p in folder.glob(f"*_{what}_*") if p.suffix.lower() in suffixes and p.is_file())
+def _first(folder: Path, what: str, suffixes, part: str | None = None) -> Path | None:
+    pattern = f"*_{what}_{part}.*" if part is not None else f"*_{what}_*"
+    hits = sorted(p for p in folder.glob(pattern) if p.suffix.lower() in suffixes and p.is_file())
     return hits[0] if hits else None
 
 
-def abc_model_spec(folder: Path) -> ModelSpec:
+def abc_model_spec(folder: Path, part: str | None = None) -> ModelSpec:
     """The model in one ABC model folder: its STEP (with the features beside it), else its
-    features + mesh. A folder with neither gives a spec whose loading fails, naming the folder."""
+    features + mesh; ``part`` (e.g. ``"018"``) picks the files ``*_step_018.step`` etc., else the
+    first part. A folder with neither gives a spec whose loading fails, naming the folder."""
     model_id = folder.name
-    step = _first(folder, "step", STEP_SUFFIXES)
-    features = _first(folder, "features", FEATURES_SUFFIXES)
+    step = _first(folder, "step", STEP_SUFFIXES, part)
+    features = _first(folder, "features", FEATURES_SUFFIXES, part)
     if step is not None:
         return ModelSpec(model_id=model_id, kind="step", step_path=step, features_path=features)
-    mesh = _first(folder, "trimesh", MESH_SUFFIXES)
+    mesh = _first(folder, "trimesh", MESH_SUFFIXES, part)
     if features is not None and mesh is not None:
         return ModelSpec(model_id=model_id, kind="abc_features", features_path=features, mesh_path=mesh)
     return ModelSpec(model_id=model_id, kind="step", step_path=folder)
 
 
-def _abc(root: Path, chunks: list[str]) -> list[ModelSpec]:
+def _abc(root: Path, chunks: list[str], parts: dict[str, str | None]) -> list[ModelSpec]:
     if not root.is_dir():
         raise CadError("source.path is not a folder", path=root)
     chunk_dirs = [root / c for c in chunks] if chunks else sorted(p for p in root.iterdir() if p.is_dir())
@@ -156,33 +160,39 @@ def _abc(root: Path, chunks: list[str]) -> list[ModelSpec]:
         for folder in sorted(p for p in chunk.iterdir() if p.is_dir()):
             if folder.name in specs:
                 raise CadError(f"model {folder.name} is in two chunks", path=folder)
-            specs[folder.name] = abc_model_spec(folder)
+            specs[folder.name] = abc_model_spec(folder, parts.get(folder.name))
     return list(specs.values())
 
 
 def list_models(source: SourceConfig) -> list[ModelSpec]:
     """Every model of a recipe's source, sorted by model id, after ``ids_file`` and ``limit``.
 
-    An id in ``ids_file`` that the source does not have is a ``CadError`` (a recipe mistake).
+    An id in ``ids_file`` (or the shipped ``ids_list``) that the source does not have is a
+    ``CadError`` (a recipe mistake); an ``ID PART`` line makes the ``abc`` source build that part.
     """
+    ids_file = source.ids_file
+    if source.ids_list:
+        from ..corpus.lists import id_list_path
+
+        ids_file = id_list_path(source.ids_list)
+    wanted = _read_ids(ids_file) if ids_file else {}
     if source.kind == "procedural":
         seeds = range(source.first_seed, source.first_seed + source.count)
         specs = [ModelSpec(model_id=procedural_id(s), kind="procedural", seed=s) for s in seeds]
     elif source.kind == "step_dir":
         specs = _step_dir(Path(source.path))
     elif source.kind == "abc":
-        specs = _abc(Path(source.path), list(source.chunks))
+        specs = _abc(Path(source.path), list(source.chunks), wanted)
     else:  # the recipe schema admits no other kind
         raise CadError(f"unknown source kind {source.kind!r}")
     specs.sort(key=lambda s: s.model_id)
-    if source.ids_file:
-        wanted = _read_ids(source.ids_file)
+    if ids_file:
         have = {s.model_id for s in specs}
         missing = [i for i in wanted if i not in have]
         if missing:
             shown = ", ".join(missing[:5]) + (f" and {len(missing) - 5} more" if len(missing) > 5 else "")
             raise CadError(f"{len(missing)} listed model id(s) not in the source: {shown}",
-                           path=source.ids_file)
+                           path=ids_file)
         keep = set(wanted)
         specs = [s for s in specs if s.model_id in keep]
     if source.limit is not None:

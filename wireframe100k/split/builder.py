@@ -40,16 +40,23 @@ MANIFEST_SCHEMA = "wireframe100k.manifest/1"
 class BuildPlan:
     recipe: Recipe
     shards: list[tuple]  # shard index -> tuple of cad.ModelSpec
+    selection: object = None  # corpus.select.Selection when the source has 'select'
 
     @classmethod
     def make(cls, recipe: Recipe) -> BuildPlan:
         from ..cad import list_models
 
-        specs = list_models(recipe.source)
+        selection = None
+        if recipe.source.select is not None:  # ABC models chosen from a survey (docs/abc.md)
+            from ..corpus.select import selected_specs
+
+            specs, selection = selected_specs(recipe)
+        else:
+            specs = list_models(recipe.source)
         if not specs:
             raise BuildError(f"the recipe's source ({recipe.source.kind}) lists no models")
         n = recipe.shards.models_per_shard
-        return cls(recipe, [tuple(specs[i:i + n]) for i in range(0, len(specs), n)])
+        return cls(recipe, [tuple(specs[i:i + n]) for i in range(0, len(specs), n)], selection)
 
     def shard_of(self) -> dict[str, int]:
         return {s.model_id: i for i, specs in enumerate(self.shards) for s in specs}
@@ -199,6 +206,8 @@ def build_split(recipe: Recipe, recipe_text: str, out_url: str, executor, thread
     for p in _sweep_temporaries(fs, root):
         log.info("removed a temporary file left by an earlier build: %s", p)
     plan = BuildPlan.make(recipe)
+    for name, data in (plan.selection.files() if plan.selection is not None else {}).items():
+        write_atomic(fs, f"{root}/{name}", data)
     records = load_records(fs, root, plan)
     jobs, skipped = select_jobs(plan, records, out_url, threads, shards, models)
     summary = BuildSummary(out=out_url, shards_skipped=skipped)
