@@ -1,12 +1,15 @@
 # ABC-NEF benchmark setting: test objects of ABC chunk 0, 50 views each.
-# The model ids come from an id list file you provide (one ABC id a line, e.g. 00000050).
+# The ids ship with the package (source.ids_list: abc-nef, wireframe100k/corpus/lists/abc_nef_test_ids.txt):
+# each id with the part ABC-NEF uses (00000077 is ..._step_018.step). 114 of the benchmark's 115
+# objects: the 115th id is in no public source found (wireframe100k/corpus/lists/abc_nef_ids_SOURCES.md).
+# Get chunk 0: wireframe100k abc fetch --chunks 0 --kinds step,stat,feat --out /data/abc
 name: abc-nef-test
 seed: 2027
 source:
   kind: abc
   path: /data/abc
   chunks: [abc_0000]
-  ids_file: abc_nef_test_ids.txt
+  ids_list: abc-nef
 views:
   count: 50
   width: 512
