@@ -26,6 +26,7 @@ from tqdm import tqdm
 from ..errors import BuildError
 from ..layout import encode_json
 from ..recipe import Recipe
+from .datasheet import write_datasheet
 from .shard_job import RECORDS_DIR, ShardJob, read_record, record_is_valid
 from .shards import TMP_MARK, shard_name, write_atomic
 
@@ -236,5 +237,6 @@ def build_split(recipe: Recipe, recipe_text: str, out_url: str, executor, thread
             write_manifest(fs, root, plan, recipe_text, records)
     finally:
         bar.close()
+    write_datasheet(fs, root, plan)
     summary.seconds = time.time() - t0
     return summary

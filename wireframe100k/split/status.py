@@ -13,6 +13,7 @@ import fsspec
 
 from ..errors import BuildError
 from .builder import FAILURES, MANIFEST
+from .datasheet import DATASHEET
 from .shard_job import RECORDS_DIR
 from .shards import TMP_MARK
 
@@ -59,6 +60,7 @@ def split_status(url: str) -> dict:
         "views_per_worker_second": views / wall if wall else 0.0,
         "in_progress_temporaries": len(temporaries),
         "failures_file": f"{url.rstrip('/')}/{FAILURES}",
+        "datasheet": f"{url.rstrip('/')}/{DATASHEET}" if fs.exists(f"{root}/{DATASHEET}") else None,
     }
 
 
@@ -78,6 +80,8 @@ def format_status(st: dict) -> str:
         for stage, s in sorted(st["stage_seconds"].items(), key=lambda kv: -kv[1]):
             lines.append(f"    {stage:<8} {s:9.1f} s  {100 * s / total:5.1f} %")
         lines.append(f"  throughput {st['views_per_worker_second']:.3f} views per worker-second")
+    if st["datasheet"]:
+        lines.append(f"  datasheet {st['datasheet']}")
     if st["in_progress_temporaries"]:
         lines.append(f"  {st['in_progress_temporaries']} shard(s) being written now")
     return "\n".join(lines)
