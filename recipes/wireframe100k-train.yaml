@@ -1,5 +1,10 @@
-# The paper's training split: ABC chunks 1-50 (abc_0001 .. abc_0050), 50 views at 512x512.
-# Point source.path at the folder holding the unpacked ABC chunks (STEP + features + OBJ).
+# The paper's training split: exactly 100,000 ABC models from chunks 1-50 (abc_0001 .. abc_0050),
+# 50 views at 512x512. From this repository alone (docs/abc.md):
+#   wireframe100k abc fetch --chunks 0-50 --kinds step,stat --out /data/abc     # about 50 GB (+ chunk 0)
+#   wireframe100k abc survey /data/abc --chunks 0-50 --out /data/abc-survey     # chunk 0: the test objects
+#   wireframe100k build recipes/wireframe100k-train.yaml --out /data/wf100k-train
+# The selection (filters, then no near-duplicate of an ABC-NEF test object or of another selected
+# model, then 100,000 in the order of a (seed, id) hash) is written beside the split.
 name: wireframe100k-train
 seed: 2026
 source:
@@ -10,6 +15,18 @@ source:
            abc_0021, abc_0022, abc_0023, abc_0024, abc_0025, abc_0026, abc_0027, abc_0028, abc_0029, abc_0030,
            abc_0031, abc_0032, abc_0033, abc_0034, abc_0035, abc_0036, abc_0037, abc_0038, abc_0039, abc_0040,
            abc_0041, abc_0042, abc_0043, abc_0044, abc_0045, abc_0046, abc_0047, abc_0048, abc_0049, abc_0050]
+  select:
+    survey: /data/abc-survey
+    curves: [6, 300]          # ABC #edges: no bare primitives, no models whose masks would be a tangle
+    parts: [1, 1]             # one solid, as every ABC-NEF test object
+    curve_types: [Line, Circle, Ellipse, BSpline]   # no Other / offset curves
+    side_ratio: [0.02, 1.0]   # no sheet thinner than 1/50 of its length
+    step_mb: [0.0, 20.0]
+    dedupe:
+      against: abc-nef        # the shipped ABC-NEF test ids (with their part index)
+      within: true
+      chamfer_threshold: 0.01
+    count: 100000
 views:
   count: 50
   width: 512

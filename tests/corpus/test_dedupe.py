@@ -11,7 +11,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from tests.conftest import ABC_SAMPLE
+from tests.conftest import ABC_SAMPLE, REPO
 from wireframe100k.cad import list_models, load_model, spec_from_input
 from wireframe100k.corpus.dedupe import AXIS_TRANSFORMS, aligned_chamfer, curve_samples
 from wireframe100k.corpus.lists import id_list_path, read_id_list
@@ -131,5 +131,5 @@ def test_the_abc_source_builds_the_listed_part(tmp_path):
     shipped = dict(read_id_list(id_list_path("abc-nef")))
     assert len(shipped) == 114 and shipped["00000077"] == "018" and shipped["00000006"] == "001"
     assert sum(p != "000" for p in shipped.values()) == 64
-    recipe = load_recipe("recipes/abc-nef-test.yaml")
+    recipe = load_recipe(REPO / "recipes" / "abc-nef-test.yaml")
     assert recipe.source.ids_list == "abc-nef" and recipe.source.ids_file is None

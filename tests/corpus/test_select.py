@@ -69,6 +69,8 @@ def test_same_seed_same_ids_count_exact_every_rejection_has_a_reason(survey):
     ids = [r["model_id"] for r in a.selected]
     assert ids == [r["model_id"] for r in b.selected] and len(ids) == 100 == len(set(ids))
     assert a.files() == b.files()
+    (cache,) = (survey / "survey" / "_selections").iterdir()  # b was read from the cache a wrote
+    assert (cache / "selection.tsv").read_bytes() == a.files()["selection.tsv"]
     other = [r["model_id"] for r in select_models(recipe(survey, seed=2)).selected]
     assert len(other) == 100 and other != ids
     assert len(a.rows) == 401  # chunks 1 and 2, one row per model: 400 + the twin

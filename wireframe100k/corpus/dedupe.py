@@ -1,6 +1,6 @@
 """Near-duplicate models: a cheap stat signature finds candidates, a geometric check decides.
 
-- **Signature** (survey row, no geometry): the exact counts of ABC's curve and surface types
+- **Signature** (survey row, no geometry; computed in ``select``): the exact counts of ABC's curve and surface types
   (``SIGNATURE_COUNTS``) and the bbox sides sorted and divided by the largest (two ratios). Two
   rows are *candidates* when the counts are equal and both ratios differ by at most
   ``side_tolerance``. Both are invariant under rotation by multiples of 90 deg, reflection and
@@ -37,22 +37,6 @@ def _axis_transforms() -> np.ndarray:
 
 
 AXIS_TRANSFORMS = _axis_transforms()  # (48, 3, 3): signed permutation matrices
-
-
-def signature_key(row: dict) -> tuple[int, ...]:
-    """The exact part of a survey row's signature (type counts)."""
-    return tuple(int(row[c]) for c in SIGNATURE_COUNTS)
-
-
-def side_ratios(row: dict) -> np.ndarray:
-    """(2,) the two smaller bbox sides over the largest, ascending."""
-    sides = np.sort([row["size_x"], row["size_y"], row["size_z"]])
-    return sides[:2] / sides[2] if sides[2] > 0 else np.zeros(2)
-
-
-def signatures_match(a: dict, b: dict, side_tolerance: float) -> bool:
-    return signature_key(a) == signature_key(b) and \
-        bool(np.abs(side_ratios(a) - side_ratios(b)).max() <= side_tolerance)
 
 
 def curve_samples(curves, samples: int = 2000) -> np.ndarray:
@@ -108,13 +92,13 @@ class CurveSampler:
         return self._cache[key]
 
     def _load(self, folder: Path, part: str | None) -> np.ndarray | None:
+        if not folder.is_dir():  # e.g. only the stat files were fetched
+            return None
         from ..cad import load_model
         from ..cad.spec import abc_model_spec
         from ..errors import WireframeError
         from ..recipe import CadConfig
 
-        if not folder.is_dir():
-            return None
         try:
             model = load_model(abc_model_spec(folder, part), CadConfig())
             return curve_samples(model.curves.curves, self.samples)

@@ -6,7 +6,10 @@ that rejects it, in the order of ``REASONS``; the survivors are taken in the ord
 ``recipe.model_seed(seed, "<model id>/select")`` (the hash that seeds the model's generators), a
 duplicate of an earlier one or of a test object dropped, until ``count``.
 
-Written beside the split (``selection_files``): ``selection.json`` (summary: counts by reason,
+A selection is cached beside the survey (``_selections/<key>/``, keyed by the recipe's seed and
+source and the survey's digest), so a resumed build does not run the duplicate checks again.
+
+Written beside the split (``Selection.files``): ``selection.json`` (summary: counts by reason,
 the survey's digest, the settings), ``selection_ids.txt`` (``ID PART`` a line, the selected
 models: a valid ``source.ids_file``) and ``selection.tsv`` (every candidate: id, chunk, part,
 status = ``selected`` or the reason, detail).
@@ -24,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from ..recipe import Recipe, SelectConfig, model_seed
-from .dedupe import CurveSampler, is_duplicate, signature_key, signatures_match
+from .dedupe import SIGNATURE_COUNTS, CurveSampler, is_duplicate
 from .errors import CorpusError
 from .lists import id_list_path, read_id_list
 from .survey import read_survey
@@ -37,39 +40,58 @@ REASONS = ("stat_unreadable", "no_step", "curves", "sharp", "parts", "curve_type
 FILES = ("selection.json", "selection_ids.txt", "selection.tsv")
 
 
+def _py(v):
+    """A numpy scalar as a plain Python value (NaN, a null number, as None)."""
+    if isinstance(v, np.floating):
+        return None if np.isnan(v) else float(v)
+    return v.item() if isinstance(v, np.generic) else v
+
+
 @dataclass
 class Selection:
-    """The outcome: ``status[i]`` of candidate ``rows[i]`` is ``selected`` or a reason."""
+    """The outcome, column-wise: candidate ``i`` (``columns[name][i]``: its survey row) has
+    ``status[i]`` = ``selected`` or a reason, and ``detail[i]`` (what it duplicates)."""
 
-    rows: list[dict]
+    columns: dict[str, np.ndarray]
     status: list[str]
     detail: list[str]
     settings: dict
     survey_sha256: str
     outside: dict = field(default_factory=dict)
 
+    def row(self, i: int) -> dict:
+        return {k: _py(v[i]) for k, v in self.columns.items()}
+
+    @property
+    def rows(self) -> list[dict]:
+        return [self.row(i) for i in range(len(self.status))]
+
     @property
     def selected(self) -> list[dict]:
-        return [r for r, s in zip(self.rows, self.status) if s == "selected"]
+        """Survey rows of the selected models, by model id."""
+        return [self.row(i) for i, s in enumerate(self.status) if s == "selected"]
 
     def counts(self) -> dict[str, int]:
         c = Counter(self.status)
         return {k: c[k] for k in ("selected", *REASONS) if c[k]}
 
+    def _ids_text(self) -> str:
+        ids, parts = self.columns["model_id"], self.columns["part"]
+        return "".join(f"{ids[i]} {parts[i]}\n" for i, s in enumerate(self.status) if s == "selected")
+
     def summary(self) -> dict:
-        ids = "".join(f"{r['model_id']} {r['part']}\n" for r in self.selected)
-        return {"schema": SCHEMA, "candidates": len(self.rows), "counts": self.counts(),
+        return {"schema": SCHEMA, "candidates": len(self.status), "counts": self.counts(),
                 "not_candidates": self.outside, "survey_sha256": self.survey_sha256,
-                "ids_sha256": hashlib.sha256(ids.encode()).hexdigest(), "settings": self.settings}
+                "ids_sha256": hashlib.sha256(self._ids_text().encode()).hexdigest(), "settings": self.settings}
 
     def files(self) -> dict[str, bytes]:
         """The selection files by name (the builder writes them atomically beside the split)."""
-        ids = "".join(f"{r['model_id']} {r['part']}\n" for r in self.selected)
+        c = self.columns
         tsv = "model_id\tchunk\tpart\tstatus\tdetail\n" + "".join(
-            f"{r['model_id']}\t{r['chunk']}\t{r['part']}\t{s}\t{d}\n"
-            for r, s, d in zip(self.rows, self.status, self.detail))
+            f"{m}\t{ch}\t{p}\t{s}\t{d}\n" for m, ch, p, s, d in zip(c["model_id"], c["chunk"], c["part"],
+                                                                  self.status, self.detail))
         return {"selection.json": (json.dumps(self.summary(), indent=1) + "\n").encode(),
-                "selection_ids.txt": ids.encode(), "selection.tsv": tsv.encode()}
+                "selection_ids.txt": self._ids_text().encode(), "selection.tsv": tsv.encode()}
 
 
 def write_selection(selection: Selection, out: Path) -> None:
@@ -107,7 +129,7 @@ def _filter_reasons(t: dict[str, np.ndarray], sel: SelectConfig) -> np.ndarray:
 
     mark("stat_unreadable", t["error"] != None)  # noqa: E711 (elementwise over an object array)
     if sel.needs_step:
-        mark("no_step", t["step_bytes"] == None)  # noqa: E711
+        mark("no_step", np.isnan(t["step_bytes"].astype(np.float64)))
     if sel.curves is not None:
         mark("curves", _outside(t["n_edges"], sel.curves))
     if sel.sharp is not None:
@@ -116,19 +138,39 @@ def _filter_reasons(t: dict[str, np.ndarray], sel: SelectConfig) -> np.ndarray:
         mark("parts", _outside(t["n_parts"], sel.parts))
     if sel.curve_types is not None:
         allowed = set(sel.curve_types)
-        bad = np.array([bool(ct) and not set(ct.split(",")) <= allowed for ct in t["curve_types"]])
-        mark("curve_types", bad)
+        names, inverse = np.unique(np.array([ct or "" for ct in t["curve_types"]]), return_inverse=True)
+        bad = np.array([bool(ct) and not set(ct.split(",")) <= allowed for ct in names], dtype=bool)
+        mark("curve_types", bad[inverse])
     if sel.side_ratio is not None:
         mark("side_ratio", _outside(t["side_ratio"], sel.side_ratio))
     if sel.step_mb is not None:
-        mb = np.array([np.nan if b is None else b / 1e6 for b in t["step_bytes"]])
-        mark("step_mb", _outside(mb, sel.step_mb))
+        mark("step_mb", _outside(t["step_bytes"].astype(np.float64) / 1e6, sel.step_mb))
     return reason
 
 
 def _test_objects(against: str) -> list[tuple[str, str | None]]:
     path = Path(against)
     return read_id_list(path if path.is_file() else id_list_path(against))
+
+
+@dataclass(frozen=True)
+class _Entity:
+    """What the duplicate checks need of a model: signature, where its files are."""
+
+    key: tuple
+    ratios: np.ndarray
+    model_id: str
+    chunk: str
+    part: str
+
+
+def _entities(t: dict[str, np.ndarray], index) -> list[_Entity]:
+    keys = np.stack([np.nan_to_num(t[c][index].astype(np.float64)).astype(np.int64) for c in SIGNATURE_COUNTS], 1)
+    sides = np.sort(np.stack([t[c][index].astype(np.float64) for c in ("size_x", "size_y", "size_z")], 1), axis=1)
+    big = np.where(sides[:, 2] > 0, sides[:, 2], np.inf)
+    ratios = sides[:, :2] / big[:, None]
+    return [_Entity(tuple(k), r, m, c, p) for k, r, m, c, p in
+            zip(keys.tolist(), ratios, t["model_id"][index], t["chunk"][index], t["part"][index])]
 
 
 def select_models(recipe: Recipe, sampler: CurveSampler | None = None) -> Selection:
@@ -138,90 +180,128 @@ def select_models(recipe: Recipe, sampler: CurveSampler | None = None) -> Select
         raise CorpusError("the recipe's source has no 'select'", stage="select")
     survey_path = Path(sel.survey)
     table = read_survey(survey_path)
-    cols = {name: np.array(table.column(name).to_pylist(), dtype=object) for name in table.column_names}
-    chunks = set(source.chunks)
-    in_chunks = np.array([not chunks or c in chunks for c in cols["chunk"]])
+    cols = {name: table.column(name).to_numpy(zero_copy_only=False) for name in table.column_names}
+    chunks = np.array(sorted(source.chunks), dtype=object)
+    in_chunks = np.isin(cols["chunk"], chunks) if len(chunks) else np.ones(len(cols["chunk"]), dtype=bool)
     # one candidate per model: its lowest part (the table is sorted by model id, then part)
     first = np.ones(len(in_chunks), dtype=bool)
     first[1:] = cols["model_id"][1:] != cols["model_id"][:-1]
     cand = np.flatnonzero(in_chunks & first)
     outside = {"rows_of_other_chunks": int((~in_chunks).sum()), "other_parts": int((in_chunks & ~first).sum())}
     t = {k: v[cand] for k, v in cols.items()}
-    rows = [dict(zip(t, vals)) for vals in zip(*t.values())]
+    n = len(cand)
+    settings = sel.model_dump(mode="json")
+    digest = _digest(survey_path)
+    cache = _cache_dir(survey_path, recipe, digest)
+    cached = _read_cache(cache, t["model_id"])
+    if cached is not None:
+        log.info("selection read from its cache %s", cache)
+        return Selection(t, cached[0], cached[1], settings, digest, outside)
     reason = _filter_reasons(t, sel)
-    detail = np.full(len(rows), "", dtype=object)
+    detail = np.full(n, "", dtype=object)
     root = Path(source.path)
     sampler = sampler or CurveSampler(sel.dedupe.samples)
     dd = sel.dedupe
 
-    def samples(row):
-        return sampler(root / row["chunk"] / row["model_id"], row["part"])
+    def samples(e: _Entity):
+        return sampler(root / e.chunk / e.model_id, e.part)
 
-    # test objects: their survey rows, by (id, part)
-    tests = []
+    passing = np.flatnonzero(reason == "")
+    entity = dict(zip(passing.tolist(), _entities(t, passing))) if dd.enabled else {}
+    tests_by_key: dict[tuple, list[_Entity]] = {}
     if dd.enabled and dd.against:
-        by_key = {(r, p): i for i, (r, p) in enumerate(zip(cols["model_id"], cols["part"]))}
-        first_part = {}
-        for i, m in enumerate(cols["model_id"]):
-            first_part.setdefault(m, i)
-        missing = []
-        for model_id, part in _test_objects(dd.against):
-            i = by_key.get((model_id, part)) if part is not None else first_part.get(model_id)
-            if i is None or cols["error"][i] is not None:
-                missing.append(f"{model_id} {part or ''}".strip())
-            else:
-                tests.append({k: v[i] for k, v in cols.items()})
-        if missing:
-            raise CorpusError(f"{len(missing)} test object(s) of '{dd.against}' are not in the survey (survey "
-                              f"their chunk too, e.g. chunk 0 for ABC-NEF): {', '.join(missing[:5])}",
-                              path=survey_path, stage="select")
-    tests_by_key: dict[tuple, list[dict]] = {}
-    for r in tests:
-        tests_by_key.setdefault(signature_key(r), []).append(r)
-
+        for e in _test_entities(cols, dd.against, survey_path):
+            tests_by_key.setdefault(e.key, []).append(e)
     # leakage first, over every candidate that passes the filters (few share a test object's signature)
-    for i in range(len(rows)):
-        if reason[i] == "" and tests_by_key:
-            hit = _first_duplicate(rows[i], tests_by_key.get(signature_key(rows[i]), ()), dd, samples)
+    if tests_by_key:
+        for i, e in entity.items():
+            hit = _first_duplicate(e, tests_by_key.get(e.key, ()), dd, samples)
             if hit is not None:
                 reason[i], detail[i] = "test_duplicate", hit
-    order = sorted((i for i in range(len(rows)) if reason[i] == ""),
-                   key=lambda i: (model_seed(recipe.seed, f"{rows[i]['model_id']}/select"), rows[i]["model_id"]))
-    kept_by_key: dict[tuple, list[int]] = {}
+    ids = t["model_id"]
+    order = sorted((i for i in passing.tolist() if reason[i] == ""),
+                   key=lambda i: (model_seed(recipe.seed, f"{ids[i]}/select"), ids[i]))
+    kept_by_key: dict[tuple, list[_Entity]] = {}
     selected = 0
     for i in order:
-        row = rows[i]
         if sel.count is not None and selected >= sel.count:
             reason[i] = "over_count"
             continue
         if dd.enabled:
-            key = signature_key(row)
+            e = entity[i]
             if dd.within:
-                hit = _first_duplicate(row, [rows[k] for k in kept_by_key.get(key, ())], dd, samples)
+                hit = _first_duplicate(e, kept_by_key.get(e.key, ()), dd, samples)
                 if hit is not None:
-                    reason[i] = "duplicate"
-                    detail[i] = hit
+                    reason[i], detail[i] = "duplicate", hit
                     continue
-            kept_by_key.setdefault(key, []).append(i)
+            kept_by_key.setdefault(e.key, []).append(e)
         reason[i] = "selected"
         selected += 1
     if sel.count is not None and selected < sel.count:
         c = Counter(reason)
-        raise CorpusError(f"only {selected} of {len(rows)} candidate models pass, select.count is {sel.count} "
+        raise CorpusError(f"only {selected} of {n} candidate models pass, select.count is {sel.count} "
                           f"(rejected: {', '.join(f'{k} {v}' for k, v in sorted(c.items()) if k != 'selected')})",
                           path=survey_path, stage="select")
-    return Selection(rows=rows, status=list(reason), detail=list(detail), settings=sel.model_dump(mode="json"),
-                     survey_sha256=_digest(survey_path), outside=outside)
+    selection = Selection(t, list(reason), list(detail), settings, digest, outside)
+    try:
+        write_selection(selection, cache)
+    except OSError as e:  # a read-only survey: no cache, the next build selects again
+        log.warning("cannot cache the selection in %s: %s", cache, e)
+    return selection
 
 
-def _first_duplicate(row: dict, others, dd, samples) -> str | None:
-    """``ID PART method distance`` of the first of ``others`` that ``row`` duplicates, else None."""
+def _test_entities(cols: dict[str, np.ndarray], against: str, survey_path: Path) -> list[_Entity]:
+    """The test objects' survey rows (by id and part; no part: the model's first), as entities."""
+    by_key = {(m, p): i for i, (m, p) in enumerate(zip(cols["model_id"], cols["part"]))}
+    first_part: dict[str, int] = {}
+    for i, m in enumerate(cols["model_id"]):
+        first_part.setdefault(m, i)
+    found, missing = [], []
+    for model_id, part in _test_objects(against):
+        i = by_key.get((model_id, part)) if part is not None else first_part.get(model_id)
+        if i is None or cols["error"][i] is not None:
+            missing.append(f"{model_id} {part or ''}".strip())
+        else:
+            found.append(i)
+    if missing:
+        raise CorpusError(f"{len(missing)} test object(s) of '{against}' are not in the survey (survey "
+                          f"their chunk too, e.g. chunk 0 for ABC-NEF): {', '.join(missing[:5])}",
+                          path=survey_path, stage="select")
+    return _entities(cols, np.array(found, dtype=np.int64))
+
+
+def _cache_dir(survey_path: Path, recipe: Recipe, digest: str) -> Path:
+    """Where a selection is cached: beside the survey, keyed by (recipe seed, source, survey digest).
+    The duplicate checks read STEP files; a resumed build, or one after 'abc select', reuses them."""
+    dd = recipe.source.select.dedupe
+    tests = _test_objects(dd.against) if dd.enabled and dd.against else []
+    key = json.dumps({"seed": recipe.seed, "source": recipe.source.model_dump(mode="json"), "survey": digest,
+                      "tests": tests}, sort_keys=True)
+    base = survey_path if survey_path.is_dir() else survey_path.with_name(survey_path.name + ".d")
+    return base / "_selections" / hashlib.sha256(key.encode()).hexdigest()[:20]
+
+
+def _read_cache(cache: Path, model_ids: np.ndarray) -> tuple[list[str], list[str]] | None:
+    """(status, detail) from a cached ``selection.tsv`` of the same candidates, else None."""
+    path = cache / "selection.tsv"
+    if not path.is_file():
+        return None
+    lines = path.read_text().splitlines()[1:]
+    fields = [line.split("\t") for line in lines]
+    if [f[0] for f in fields] != model_ids.tolist():
+        return None
+    return [f[3] for f in fields], [f[4] for f in fields]
+
+
+def _first_duplicate(e: _Entity, others, dd, samples) -> str | None:
+    """``ID PART method [distance]`` of the first of ``others`` (same signature key) that ``e``
+    duplicates, else None."""
     for other in others:
-        if not signatures_match(row, other, dd.side_tolerance):
+        if np.abs(other.ratios - e.ratios).max() > dd.side_tolerance:
             continue
-        dup, method, d = is_duplicate(samples(row), samples(other), dd.chamfer_threshold)
+        dup, method, d = is_duplicate(samples(e), samples(other), dd.chamfer_threshold)
         if dup:
-            return f"{other['model_id']} {other['part']} {method}" + ("" if d is None else f" {d:.2e}")
+            return f"{other.model_id} {other.part} {method}" + ("" if d is None else f" {d:.2e}")
     return None
 
 
