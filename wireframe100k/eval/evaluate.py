@@ -46,7 +46,7 @@ def evaluate(pred: CurvesDocument, gt: CurvesDocument, settings: EvalSettings = 
     Returns a JSON-able dict: ``model_id``, ``n_curves_pred``, ``n_curves_gt``,
     ``n_curves_rel_error`` = |pred - gt| / gt, ``n_curves_gt_left_out`` (by ``gt_ids``),
     ``n_points_pred`` / ``_gt``, the metrics (``accuracy_mm``, ``completeness_mm``,
-    ``chamfer_mm``, ``precision``, ``recall``, ``fscore``) and ``alignment`` (the similarity
+    ``chamfer_mm``, ``precision``, ``recall``, ``fscore``, ``iou``) and ``alignment`` (the similarity
     applied in the evaluation frame, or None)."""
     s, t = eval_frame(gt)
     gt_sel = select_curves(gt, settings.curves)
@@ -78,7 +78,7 @@ def evaluate(pred: CurvesDocument, gt: CurvesDocument, settings: EvalSettings = 
 
 _SCALARS = ("n_curves_pred", "n_curves_gt", "n_curves_rel_error", "n_curves_gt_left_out", "accuracy_mm",
             "completeness_mm", "chamfer_mm")
-_PER_THRESHOLD = ("precision", "recall", "fscore")
+_PER_THRESHOLD = ("precision", "recall", "fscore", "iou")
 
 
 def mean_row(rows: list[dict]) -> dict:
@@ -90,8 +90,8 @@ def mean_row(rows: list[dict]) -> dict:
         out[k] = float(np.mean(vals)) if vals else None
         out["n_models_defined"][k] = len(vals)
     for k in _PER_THRESHOLD:
-        taus = rows[0][k].keys() if rows else ()
-        out[k] = {tau: float(np.mean([r[k][tau] for r in rows])) for tau in taus}
+        taus = rows[0].get(k, {}).keys() if rows else ()  # (rows of older results lack "iou")
+        out[k] = {tau: float(np.mean([r[k][tau] for r in rows if k in r])) for tau in taus}
     return out
 
 

@@ -6,7 +6,9 @@ Given prediction samples P and ground-truth samples G (both (N, 3), evaluation f
 - completeness = mean over g in G of min_p |g - p| (how much of the truth is covered);
 - chamfer = accuracy + completeness (the sum, as EMAP's and CurveGaussian's scripts report it);
 - precision@tau = fraction of P within tau of G (distance < tau), recall@tau = fraction of G within
-  tau of P, F@tau = 2 P R / (P + R) (0 when both are 0).
+  tau of P, F@tau = 2 P R / (P + R) (0 when both are 0);
+- IoU@tau = min(cp, cg) / (|P| + |G| - max(cp, cg)), cp and cg the counts of P and G within tau
+  (EMAP's definition, ``src/eval/eval_util.py``; 0 when both sets are empty).
 
 Distances are Euclidean (not squared). Reported in mm of the evaluation frame (1 mm = 1e-3).
 An empty prediction has no accuracy (None), precision 0, recall 0 and F 0; completeness is None.
@@ -49,7 +51,7 @@ def point_metrics(pred: np.ndarray, gt: np.ndarray, thresholds_mm=DEFAULT_THRESH
     comp = float(d_gt.mean()) / MM if len(pred) and len(gt) else None
     out = {"accuracy_mm": acc, "completeness_mm": comp,
            "chamfer_mm": None if acc is None else acc + comp,
-           "precision": {}, "recall": {}, "fscore": {}}
+           "precision": {}, "recall": {}, "fscore": {}, "iou": {}}
     for tau_mm in thresholds_mm:
         tau = tau_mm * MM
         p = float((d_pred < tau).mean()) if len(pred) else 0.0
@@ -57,4 +59,7 @@ def point_metrics(pred: np.ndarray, gt: np.ndarray, thresholds_mm=DEFAULT_THRESH
         k = _key(tau_mm)
         out["precision"][k], out["recall"][k] = p, r
         out["fscore"][k] = 2 * p * r / (p + r) if p + r > 0 else 0.0
+        cp, cg = int((d_pred < tau).sum()), int((d_gt < tau).sum())
+        union = len(pred) + len(gt) - max(cp, cg)
+        out["iou"][k] = min(cp, cg) / union if union else 0.0
     return out
