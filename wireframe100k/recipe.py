@@ -92,6 +92,8 @@ class SourceConfig(_Section):
             raise ValueError("source.select needs source.kind 'abc'")
         if self.ids_list and self.ids_file:
             raise ValueError("give source.ids_list or source.ids_file, not both")
+        if self.select is not None and (self.ids_list or self.ids_file):
+            raise ValueError("source.select chooses the models itself: drop source.ids_list / ids_file")
         return self
 
 

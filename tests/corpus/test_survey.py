@@ -10,7 +10,7 @@ import yaml
 
 from tests.conftest import ABC_SAMPLE
 from wireframe100k.corpus.survey import chunk_table_path, read_survey, run_survey, run_survey_job, stat_row
-from wireframe100k.split.executors import LocalExecutor
+from wireframe100k.split.executors import LocalExecutor, SlurmExecutor
 
 STATS = next(ABC_SAMPLE.glob("*_stats_000.yml"))
 STEP = next(ABC_SAMPLE.glob("*_step_000.step"))
@@ -64,3 +64,31 @@ def test_survey_on_the_local_executor_resumes_per_chunk(abc_root, tmp_path):
     again = run_survey(abc_root, out, executor)
     assert again["skipped"] == ["abc_0001"] and again["surveyed"] == []
     assert chunk_table_path(out, "abc_0001").stat().st_mtime_ns == mtime
+
+
+def test_survey_on_submitit(abc_root, tmp_path):
+    """The Slurm executor's path (submitit's in-process 'debug' cluster) gives the same table."""
+    local, slurm = tmp_path / "local", tmp_path / "slurm"
+    run_survey(abc_root, local, LocalExecutor(workers=1, task=run_survey_job))
+    executor = SlurmExecutor(folder=str(tmp_path / "_slurm"), cluster="debug", poll_seconds=0.05,
+                             task=run_survey_job)
+    s = run_survey(abc_root, slurm, executor)
+    assert s["surveyed"] == ["abc_0001"] and s["rows"] == 2
+    assert read_survey(slurm).equals(read_survey(local))
+
+
+def test_survey_and_select_commands(abc_root, tmp_path):
+    from tests.split.conftest import cli
+
+    out = tmp_path / "survey"
+    p = cli("abc", "survey", abc_root, "--out", out, "--chunks", "1")
+    assert p.stdout.strip() == f"surveyed 1 chunk(s) (2 rows, 1 unreadable stat files), 0 already done -> {out}"
+    recipe = tmp_path / "r.yaml"
+    recipe.write_text(f"name: s\nsource: {{kind: abc, path: {abc_root}, chunks: [abc_0001], select: "
+                      f"{{survey: {out}, count: 1, dedupe: {{against: null}}}}}}\n")
+    p = cli("abc", "select", recipe, "--out", tmp_path / "sel")
+    assert '"selected": 1' in p.stdout and '"stat_unreadable": 1' in p.stdout
+    assert (tmp_path / "sel" / "selection_ids.txt").read_text() == "00000050 000\n"
+    bad = cli("abc", "survey", tmp_path / "nowhere", "--out", out, check=False)
+    assert bad.returncode == 2
+    assert bad.stderr.strip() == f"error: [survey] {tmp_path / 'nowhere'}: ABC root is not a folder"
