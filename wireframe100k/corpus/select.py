@@ -6,8 +6,9 @@ that rejects it, in the order of ``REASONS``; the survivors are taken in the ord
 ``recipe.model_seed(seed, "<model id>/select")`` (the hash that seeds the model's generators), a
 duplicate of an earlier one or of a test object dropped, until ``count``.
 
-A selection is cached beside the survey (``_selections/<key>/``, keyed by the recipe's seed and
-source and the survey's digest), so a resumed build does not run the duplicate checks again.
+A selection is cached beside the survey (``_selections/<key>/``, keyed by the recipe's seed,
+its source, the survey's digest and the test objects' list), so a resumed build does not run the
+duplicate checks again.
 
 Written beside the split (``Selection.files``): ``selection.json`` (summary: counts by reason,
 the survey's digest, the settings), ``selection_ids.txt`` (``ID PART`` a line, the selected
@@ -37,7 +38,6 @@ log = logging.getLogger(__name__)
 SCHEMA = "wireframe100k.selection/1"
 REASONS = ("stat_unreadable", "no_step", "curves", "sharp", "parts", "curve_types", "side_ratio", "step_mb",
            "test_duplicate", "duplicate", "over_count")
-FILES = ("selection.json", "selection_ids.txt", "selection.tsv")
 
 
 def _py(v):
