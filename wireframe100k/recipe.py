@@ -60,6 +60,8 @@ class SelectConfig(_Section):
     side_ratio: tuple[float, float] | None = Field(default=None, description="smallest / largest bbox side")
     step_mb: tuple[float, float] | None = Field(default=None, description="STEP file size, MB (1e6 bytes)")
     needs_step: bool = Field(default=True, description="reject models without a STEP file")
+    reads_step: bool = Field(default=False, description="reject models whose STEP our reader did not read "
+                             "(needs the survey's STEP pass, 'abc survey --step')")
     dedupe: DedupeConfig = DedupeConfig()
     count: int | None = Field(default=None, ge=1, description="exactly this many models (an error if fewer pass)")
 

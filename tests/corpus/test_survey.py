@@ -9,7 +9,10 @@ import pytest
 import yaml
 
 from tests.conftest import ABC_SAMPLE
+from wireframe100k.corpus.select import select_models
+from wireframe100k.corpus.step_pass import STEP_COLUMNS, step_table_path
 from wireframe100k.corpus.survey import chunk_table_path, read_survey, run_survey, run_survey_job, stat_row
+from wireframe100k.recipe import parse_recipe
 from wireframe100k.split.executors import LocalExecutor, SlurmExecutor
 
 STATS = next(ABC_SAMPLE.glob("*_stats_000.yml"))
@@ -57,7 +60,8 @@ def test_survey_on_the_local_executor_resumes_per_chunk(abc_root, tmp_path):
     table = read_survey(out)
     assert table.column("model_id").to_pylist() == ["00000050", "00010003"]
     good, bad = table.to_pylist()
-    assert good == {**stat_row(abc_root / "abc_0001" / "00000050" / STATS.name, "abc_0001")}
+    assert good == {**stat_row(abc_root / "abc_0001" / "00000050" / STATS.name, "abc_0001"),
+                    **dict.fromkeys(n for n, _ in STEP_COLUMNS)}  # no STEP pass: its columns null
     assert good["step_bytes"] == STEP.stat().st_size and good["feat_bytes"] is None  # no features copied
     assert bad["n_edges"] is None and bad["error"].startswith("00010003_00ff_stats_000.yml: ")
     mtime = chunk_table_path(out, "abc_0001").stat().st_mtime_ns
@@ -92,3 +96,31 @@ def test_survey_and_select_commands(abc_root, tmp_path):
     bad = cli("abc", "survey", tmp_path / "nowhere", "--out", out, check=False)
     assert bad.returncode == 2
     assert bad.stderr.strip() == f"error: [survey] {tmp_path / 'nowhere'}: ABC root is not a folder"
+
+
+def test_step_pass_reads_each_step_in_a_child(abc_root, tmp_path):
+    broken = abc_root / "abc_0001" / "00010004"  # a stat file that reads, a STEP file that does not
+    broken.mkdir()
+    shutil.copy(STATS, broken / "00010004_00dd_stats_000.yml")
+    (broken / "00010004_00dd_step_000.step").write_text("ISO-10303-21;\nthis is not a STEP body\n")
+    out = tmp_path / "survey"
+    executor = LocalExecutor(workers=1, task=run_survey_job)
+    run_survey(abc_root, out, executor)  # the stat pass alone first
+    mtime = chunk_table_path(out, "abc_0001").stat().st_mtime_ns
+    s = run_survey(abc_root, out, executor, step=True)  # then the STEP pass is what runs
+    assert s["surveyed"] == ["abc_0001"] and chunk_table_path(out, "abc_0001").stat().st_mtime_ns == mtime
+    assert step_table_path(out, "abc_0001").is_file()
+    rows = {r["model_id"]: r for r in read_survey(out).to_pylist()}
+    good, bad = rows["00000050"], rows["00010004"]
+    assert good["step_reads"] is True and good["step_error"] is None and good["n_solids"] == 3
+    # ABC's #edges; sharp by our dihedral angle (no features file here): 73 of ABC's 77
+    assert good["n_curves_read"] == 106 and good["n_sharp_read"] == 73
+    assert good["mesh_triangles"] > 1000 and good["step_seconds"] > 0
+    assert bad["step_reads"] is False and "00010004_00dd_step_000.step" in bad["step_error"]
+    assert rows["00010003"]["step_reads"] is None  # no STEP file: not read
+    assert run_survey(abc_root, out, executor, step=True)["skipped"] == ["abc_0001"]
+    recipe = parse_recipe({"name": "s", "source": {"kind": "abc", "path": str(abc_root), "chunks": ["abc_0001"],
+                           "select": {"survey": str(out), "reads_step": True, "dedupe": {"against": None}}}})
+    sel = select_models(recipe)
+    assert dict(zip((r["model_id"] for r in sel.rows), sel.status)) == {
+        "00000050": "selected", "00010003": "stat_unreadable", "00010004": "step_unread"}

@@ -47,7 +47,7 @@ from OCP.IFSelect import IFSelect_RetDone
 from OCP.ShapeAnalysis import ShapeAnalysis_Surface
 from OCP.STEPControl import STEPControl_Reader
 from OCP.TColStd import TColStd_Array1OfReal
-from OCP.TopAbs import TopAbs_EDGE, TopAbs_FACE, TopAbs_REVERSED
+from OCP.TopAbs import TopAbs_EDGE, TopAbs_FACE, TopAbs_REVERSED, TopAbs_SOLID
 from OCP.TopExp import TopExp
 from OCP.TopLoc import TopLoc_Location
 from OCP.TopoDS import TopoDS, TopoDS_Shape
@@ -127,6 +127,11 @@ def _count(shape, kind) -> int:
     m = TopTools_IndexedMapOfShape()
     TopExp.MapShapes_s(shape, kind, m)
     return m.Extent()
+
+
+def solid_count(shape) -> int:
+    """Number of solids in the shape (the survey's STEP pass: is a model one solid)."""
+    return _count(shape, TopAbs_SOLID)
 
 
 def edge_map_size(shape) -> int:

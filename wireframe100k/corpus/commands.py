@@ -32,6 +32,8 @@ def register(sub) -> None:
     p.add_argument("root", help="ABC root folder (abc_NNNN/<model id>/..._stats_NNN.yml)")
     p.add_argument("--out", required=True, help="survey folder (one chunk-<chunk>.parquet per chunk)")
     p.add_argument("--chunks", help="chunk numbers (e.g. 1-50); default every chunk folder under ROOT")
+    p.add_argument("--step", action="store_true", help="also read every STEP with our reader (OCP): does it "
+                                                       "read, solids, curves, mesh size (slow: ~0.1-1 s a model)")
     p.add_argument("--executor", choices=["local", "ray", "slurm"], default="local")
     p.add_argument("--workers", type=int, default=1)
     p.add_argument("--ray-address", help="join this Ray cluster ('auto' for the running one)")
@@ -78,7 +80,7 @@ def cmd_survey(args) -> int:
     else:
         executor = SlurmExecutor(folder=str(Path(args.out) / "_slurm"), partition=args.slurm_partition,
                                  cpus=1, cluster=args.slurm_cluster, task=run_survey_job)
-    s = run_survey(args.root, args.out, executor, chunks)
+    s = run_survey(args.root, args.out, executor, chunks, step=args.step)
     print(f"surveyed {len(s['surveyed'])} chunk(s) ({s['rows']} rows, {s['unreadable']} unreadable stat "
           f"files), {len(s['skipped'])} already done -> {args.out}")
     for chunk, msg in s["lost"].items():

@@ -36,8 +36,8 @@ from .survey import read_survey
 log = logging.getLogger(__name__)
 
 SCHEMA = "wireframe100k.selection/1"
-REASONS = ("stat_unreadable", "no_step", "curves", "sharp", "parts", "curve_types", "side_ratio", "step_mb",
-           "test_duplicate", "duplicate", "over_count")
+REASONS = ("stat_unreadable", "no_step", "step_not_surveyed", "step_unread", "curves", "sharp", "parts",
+           "curve_types", "side_ratio", "step_mb", "test_duplicate", "duplicate", "over_count")
 
 
 def _py(v):
@@ -130,6 +130,9 @@ def _filter_reasons(t: dict[str, np.ndarray], sel: SelectConfig) -> np.ndarray:
     mark("stat_unreadable", t["error"] != None)  # noqa: E711 (elementwise over an object array)
     if sel.needs_step:
         mark("no_step", np.isnan(t["step_bytes"].astype(np.float64)))
+    if sel.reads_step:
+        mark("step_not_surveyed", t["step_reads"] == None)  # noqa: E711
+        mark("step_unread", t["step_reads"] != True)  # noqa: E712 (None and False alike)
     if sel.curves is not None:
         mark("curves", _outside(t["n_edges"], sel.curves))
     if sel.sharp is not None:

@@ -15,7 +15,8 @@ largest bbox side, 0 for a flat part), file sizes in bytes of the same part's fi
 (``stat_bytes``, ``step_bytes``, ``feat_bytes``, ``obj_bytes``; null when absent), and ``error``
 (null, or why the stat file could not be read: such a row fails its model, not the survey).
 
-The optional STEP pass of the issue (does it read with OCP, one solid, mesh size) is not built.
+``--step`` adds a second pass that reads every STEP with our own reader (``step_pass``); its
+columns are joined onto these rows by ``read_survey``.
 """
 
 from __future__ import annotations
@@ -156,14 +157,26 @@ class SurveyJob:
     root: str
     chunk: str
     out: str
+    step: bool = False  # also the STEP pass (step_pass)
 
 
 def run_survey_job(job: SurveyJob, progress=None) -> dict:
     """Survey one chunk into its Parquet file and return a record the executors understand
     (``models``, ``failures``: rows whose stat file could not be read)."""
+    from .step_pass import step_rows, step_table_path, write_step_rows
+
     t0 = time.time()
-    rows = survey_chunk(Path(job.root) / job.chunk)
-    write_rows(rows, chunk_table_path(Path(job.out), job.chunk))
+    stat_path = chunk_table_path(Path(job.out), job.chunk)
+    if stat_path.is_file():  # only the STEP pass is missing
+        import pyarrow.parquet as pq
+
+        rows = pq.read_table(stat_path, schema=_schema()).to_pylist()
+    else:
+        rows = survey_chunk(Path(job.root) / job.chunk)
+        write_rows(rows, stat_path)
+    step_path = step_table_path(Path(job.out), job.chunk)
+    if job.step and not step_path.is_file():
+        write_step_rows(step_rows(Path(job.root) / job.chunk, rows), step_path)
     failures = [{"model_id": r["model_id"], "stage": "survey", "error_type": "StatError", "message": r["error"]}
                 for r in rows if r["error"]]
     bad = {f["model_id"] for f in failures}
@@ -177,8 +190,11 @@ def run_survey_job(job: SurveyJob, progress=None) -> dict:
             "wall_seconds": time.time() - t0}
 
 
-def survey_jobs(root, chunks: list[str] | None, out) -> tuple[list[SurveyJob], list[str]]:
-    """(jobs for the chunks not surveyed yet, chunks skipped as done). ``chunks=None``: every chunk folder."""
+def survey_jobs(root, chunks: list[str] | None, out, step: bool = False) -> tuple[list[SurveyJob], list[str]]:
+    """(jobs for the chunks not surveyed yet, chunks skipped as done). ``chunks=None``: every chunk
+    folder; ``step``: a chunk is done when its STEP pass is done too."""
+    from .step_pass import step_table_path
+
     root, out = Path(root), Path(out)
     if not root.is_dir():
         raise CorpusError("ABC root is not a folder", path=root, stage="survey")
@@ -189,17 +205,18 @@ def survey_jobs(root, chunks: list[str] | None, out) -> tuple[list[SurveyJob], l
         stale.unlink()
     jobs, skipped = [], []
     for i, chunk in enumerate(chunks):
-        if chunk_table_path(out, chunk).is_file():
+        if chunk_table_path(out, chunk).is_file() and not (step and not step_table_path(out, chunk).is_file()):
             skipped.append(chunk)
         else:
-            jobs.append(SurveyJob(i, str(root), chunk, str(out)))
+            jobs.append(SurveyJob(i, str(root), chunk, str(out), step))
     return jobs, skipped
 
 
-def run_survey(root, out, executor, chunks: list[str] | None = None, progress=None) -> dict:
+def run_survey(root, out, executor, chunks: list[str] | None = None, progress=None, step: bool = False) -> dict:
     """Survey the chunks of ``root`` not surveyed yet into ``out`` on ``executor`` (a
-    ``split.executors`` executor whose ``task`` is ``run_survey_job``). Returns a summary."""
-    jobs, skipped = survey_jobs(root, chunks, out)
+    ``split.executors`` executor whose ``task`` is ``run_survey_job``); ``step``: with the STEP
+    pass. Returns a summary."""
+    jobs, skipped = survey_jobs(root, chunks, out, step)
     summary = {"surveyed": [], "skipped": skipped, "lost": {}, "rows": 0, "unreadable": 0}
     for job, outcome in executor.run(jobs, progress or (lambda *a: None)):
         if isinstance(outcome, Exception):
@@ -212,13 +229,23 @@ def run_survey(root, out, executor, chunks: list[str] | None = None, progress=No
 
 
 def read_survey(path):
-    """A survey folder (its ``chunk-*.parquet``) or one Parquet file, as a table sorted by (model_id, part)."""
+    """A survey folder (its ``chunk-*.parquet``, joined with its ``step-*.parquet``: null where the
+    STEP pass did not run) or one Parquet file, as a table sorted by (model_id, part)."""
     import pyarrow as pa
     import pyarrow.parquet as pq
+
+    from .step_pass import STEP_COLUMNS, step_schema
 
     path = Path(path)
     files = sorted(path.glob("chunk-*.parquet")) if path.is_dir() else [path]
     if not files or not all(f.is_file() for f in files):
         raise CorpusError("no survey here (run 'wireframe100k abc survey')", path=path, stage="select")
     table = pa.concat_tables([pq.read_table(f, schema=_schema()) for f in files])
+    steps = sorted(path.glob("step-*.parquet")) if path.is_dir() else []
+    if steps:
+        step = pa.concat_tables([pq.read_table(f, schema=step_schema()) for f in steps])
+        table = table.join(step, keys=["model_id", "part"], join_type="left outer")
+    else:
+        for name, _ in STEP_COLUMNS:
+            table = table.append_column(step_schema().field(name), pa.nulls(len(table), step_schema().field(name).type))
     return table.sort_by([("model_id", "ascending"), ("part", "ascending")])

@@ -1,0 +1,120 @@
+"""The survey's optional second pass (``abc survey --step``): what a stat file cannot say, from
+our own reading of each model's STEP file.
+
+Per chunk ``SURVEY/step-<chunk>.parquet`` (written aside and renamed; a chunk whose file exists is
+skipped), one row per surveyed part whose STEP is present: ``model_id``, ``part``, ``step_reads``
+(``cad.load_model`` gave curves and a mesh), ``step_error`` (why not), ``n_solids``,
+``n_curves_read`` and ``n_sharp_read`` (our curves, degenerate edges dropped; sharp by geometry
+or ABC's features when beside), ``mesh_triangles`` (at the default ``cad`` settings),
+``step_seconds``. ``survey.read_survey`` joins these columns onto the stat rows (null where the
+pass did not run), and ``select.reads_step`` filters on them.
+
+Each model is read in a child process (spawn, one per chunk job, replaced after a crash), so a
+STEP file that crashes OpenCASCADE fails that model only (``step_error``: the child died).
+"""
+
+from __future__ import annotations
+
+import logging
+import multiprocessing as mp
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+from pathlib import Path
+
+from ..proc import die_with_parent
+
+log = logging.getLogger(__name__)
+
+STEP_COLUMNS = (("step_reads", "bool"), ("step_error", "string"), ("n_solids", "int64"),
+                ("n_curves_read", "int64"), ("n_sharp_read", "int64"), ("mesh_triangles", "int64"),
+                ("step_seconds", "float64"))
+
+
+def step_schema():
+    import pyarrow as pa
+
+    return pa.schema([pa.field("model_id", pa.string()), pa.field("part", pa.string())]
+                     + [pa.field(n, getattr(pa, t)() if t != "bool" else pa.bool_()) for n, t in STEP_COLUMNS])
+
+
+def step_table_path(out: Path, chunk: str) -> Path:
+    return Path(out) / f"step-{chunk}.parquet"
+
+
+def read_step_facts(folder: str, part: str) -> dict:
+    """The STEP facts of one model part (runs in the child). A file that does not read gives
+    ``step_reads`` False and its error."""
+    from ..cad import load_model
+    from ..cad.brep import read_step, solid_count
+    from ..cad.spec import abc_model_spec
+    from ..errors import WireframeError
+    from ..recipe import CadConfig
+
+    t0 = time.perf_counter()
+    spec = abc_model_spec(Path(folder), part)
+    row = {"step_reads": False, "step_error": None}
+    try:
+        row["n_solids"] = solid_count(read_step(spec.step_path))
+        model = load_model(spec, CadConfig())
+        row.update(step_reads=True, n_curves_read=len(model.curves.curves),
+                   n_sharp_read=sum(c.sharp for c in model.curves.curves), mesh_triangles=len(model.mesh.faces))
+    except WireframeError as e:
+        row["step_error"] = str(e)
+    except Exception as e:  # OCP raises its own types on broken geometry: the model's failure
+        row["step_error"] = f"{type(e).__name__}: {e}"
+    row["step_seconds"] = time.perf_counter() - t0
+    return row
+
+
+class StepReader:
+    """A one-process pool that reads STEP facts; replaced when its process dies."""
+
+    def __init__(self):
+        self._pool = None
+
+    def _new(self):
+        return ProcessPoolExecutor(max_workers=1, mp_context=mp.get_context("spawn"), initializer=die_with_parent)
+
+    def __call__(self, folder: Path, part: str) -> dict:
+        if self._pool is None:
+            self._pool = self._new()
+        try:
+            return self._pool.submit(read_step_facts, str(folder), part).result()
+        except BrokenProcessPool:
+            self._pool.shutdown(wait=False)
+            self._pool = None
+            return {"step_reads": False, "step_error": "the STEP reader process died (a crash in OpenCASCADE)"}
+
+    def close(self):
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None
+
+
+def step_rows(chunk_dir: Path, stat_rows: list[dict]) -> list[dict]:
+    """STEP facts of every surveyed part of a chunk whose STEP file is present."""
+    reader = StepReader()
+    rows = []
+    try:
+        for r in stat_rows:
+            if r["step_bytes"] is None:
+                continue
+            facts = reader(Path(chunk_dir) / r["model_id"], r["part"])
+            rows.append({"model_id": r["model_id"], "part": r["part"], **dict.fromkeys(n for n, _ in STEP_COLUMNS),
+                         **facts})
+    finally:
+        reader.close()
+    return rows
+
+
+def write_step_rows(rows: list[dict], path: Path) -> None:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    schema = step_schema()
+    table = pa.Table.from_pylist(rows, schema=schema) if rows else schema.empty_table()
+    tmp = path.with_name(f"{path.name}.tmp-{os.getpid()}")
+    pq.write_table(table, tmp)
+    os.replace(tmp, path)
