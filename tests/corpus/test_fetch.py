@@ -92,3 +92,16 @@ def test_dry_run_plan_of_50_chunks_without_network(tmp_path):
     assert "step    50 archive(s) (abc_0001 .. abc_0050)" in p.stdout
     assert plan[0].url.startswith("https://archive.nyu.edu/") and p.stdout == format_plan(plan, out) + "\n"
     assert not out.exists()
+
+
+def test_bad_ranges_kinds_and_lists_are_clear_errors(tmp_path):
+    from wireframe100k.corpus.errors import CorpusError
+    from wireframe100k.corpus.fetch import parse_kinds
+
+    assert parse_ranges("0,3,7-9,3") == [0, 3, 7, 8, 9]
+    with pytest.raises(CorpusError, match=r"^\[fetch\] chunk range '1-120' outside 0-99$"):
+        parse_ranges("1-120")
+    with pytest.raises(CorpusError, match=r"unknown kind\(s\) \['mesh'\]"):
+        parse_kinds("step,mesh")
+    with pytest.raises(CorpusError, match=r"no md5.yml in the lists folder"):
+        ArchiveLists.load(tmp_path)

@@ -71,6 +71,9 @@ class ArchiveLists:
                 parts = line.split()
                 if len(parts) == 2:
                     urls[parts[1]] = parts[0]
+        for name in ("md5.yml", "size.yml"):
+            if not find(name).is_file():
+                raise CorpusError(f"no {name} in the lists folder", path=folder, stage="fetch")
         md5 = _key_values(find("md5.yml"))
         try:
             size = {k: int(v) for k, v in _key_values(find("size.yml")).items()}
