@@ -73,10 +73,11 @@ class TransientError(Exception):
     """A shard job ended by a transient storage or network error (``is_transient``): retried."""
 
 
-def run_shard_task(job: ShardJob) -> dict:
-    """``run_shard_job``, with transient errors raised as ``TransientError`` for Ray to retry."""
+def run_task(task: Callable, job) -> dict:
+    """``task(job)`` (``run_shard_job`` for a build), with transient errors raised as
+    ``TransientError`` for Ray to retry."""
     try:
-        return run_shard_job(job)
+        return task(job)
     except Exception as e:
         if is_transient(e):
             raise TransientError(f"shard {job.index}: {type(e).__name__}: {e}") from e
@@ -85,8 +86,8 @@ def run_shard_task(job: ShardJob) -> dict:
 
 # --- local -------------------------------------------------------------------------------------
 
-def _local_job(job: ShardJob, events) -> dict:
-    return run_shard_job(job, progress=lambda m, v, failed: events.put((m, v, failed)))
+def _local_job(task, job, events) -> dict:
+    return task(job, progress=lambda m, v, failed: events.put((m, v, failed)))
 
 
 def _local_worker_init(gpu_slots) -> None:
@@ -106,6 +107,7 @@ class LocalExecutor:
 
     def __post_init__(self) -> None:  # too few GPUs is an error before anything is built
         self.gpu_slots = assign_gpus(self.workers, self.gpus, visible_gpus()) if self.gpus else None
+    task: Callable = run_shard_job  # job, progress -> record; the survey runs its own
 
     def run(self, jobs: list[ShardJob], progress: Progress) -> Iterator[tuple[ShardJob, object]]:
         slots = self.gpu_slots
@@ -119,7 +121,8 @@ class LocalExecutor:
                     gpu_slots.put(s)
             with ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx, initializer=_local_worker_init,
                                      initargs=(gpu_slots,)) as pool:
-                pending = {pool.submit(_local_job, dataclasses.replace(job, device="gpu") if self.gpus else job,
+                pending = {pool.submit(_local_job, self.task,
+                                       dataclasses.replace(job, device="gpu") if self.gpus else job,
                                        events): job for job in jobs}
                 while pending:
                     done, _ = wait(pending, timeout=0.5, return_when=FIRST_COMPLETED)
@@ -156,6 +159,7 @@ class RayExecutor:
     address: str | None = None
     workers: int = 1
     retries: int = 3
+    task: Callable = run_shard_job
 
     def run(self, jobs: list[ShardJob], progress: Progress) -> Iterator[tuple[ShardJob, object]]:
         try:
@@ -172,8 +176,8 @@ class RayExecutor:
         try:
             check_fits(self.request, ray_nodes(), "Ray cluster")
             task = ray.remote(max_retries=self.retries, retry_exceptions=[TransientError],
-                              **self.request.ray_options())(run_shard_task)
-            refs = {task.remote(_on_device(job, self.request)): job for job in jobs}
+                              **self.request.ray_options())(run_task)
+            refs = {task.remote(self.task, _on_device(job, self.request)): job for job in jobs}
             while refs:
                 done, _ = ray.wait(list(refs), num_returns=1)
                 for ref in done:
@@ -218,6 +222,7 @@ class SlurmExecutor:
     cluster: str | None = None
     poll_seconds: float = 2.0
     signal_delay_s: int = 120  # time-out signal this long before the limit: enough to stop a render
+    task: Callable = run_shard_job
 
     def _executor(self):
         try:
@@ -244,7 +249,7 @@ class SlurmExecutor:
 
         Path(self.folder).mkdir(parents=True, exist_ok=True)
         ex = self._executor()
-        task = ShardTask(retries=self.retries)
+        task = ShardTask(retries=self.retries, task=self.task)
         self.jobs = ex.map_array(task, [_on_device(job, self.request) for job in jobs])
         running = dict(zip(self.jobs, jobs))
         while running:

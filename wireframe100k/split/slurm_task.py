@@ -9,6 +9,7 @@ unfinished model. Transient storage and network errors are retried here, ``retri
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 
 import submitit
 
@@ -19,16 +20,18 @@ log = logging.getLogger(__name__)
 
 
 class ShardTask(submitit.helpers.Checkpointable):
-    """``ShardTask(retries)(job)`` builds shard ``job`` and returns its record."""
+    """``ShardTask(retries)(job)`` builds shard ``job`` and returns its record (``task``: what runs
+    the job, ``run_shard_job`` for a build; the survey runs its own)."""
 
-    def __init__(self, retries: int = 2):
+    def __init__(self, retries: int = 2, task: Callable = run_shard_job):
         self.retries = retries
+        self.task = task
 
     def __call__(self, job: ShardJob) -> dict:
         attempt = 0
         while True:
             try:
-                return run_shard_job(job)
+                return self.task(job)
             except Exception as e:
                 attempt += 1
                 if attempt > self.retries or not is_transient(e):

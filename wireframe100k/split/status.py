@@ -14,6 +14,7 @@ import fsspec
 from ..errors import BuildError
 from .builder import FAILURES, MANIFEST
 from .checkpoint import LOGS_DIR, WORK_DIR
+from .datasheet import DATASHEET
 from .shard_job import RECORDS_DIR
 from .shards import TMP_MARK
 
@@ -67,6 +68,7 @@ def split_status(url: str) -> dict:
         "failed_model_logs": failed_logs,
         "logs_dir": f"{url.rstrip('/')}/{LOGS_DIR}",
         "slurm_logs_dir": f"{url.rstrip('/')}/_slurm" if fs.exists(f"{root}/_slurm") else None,
+        "datasheet": f"{url.rstrip('/')}/{DATASHEET}" if fs.exists(f"{root}/{DATASHEET}") else None,
     }
 
 
@@ -93,6 +95,8 @@ def format_status(st: dict) -> str:
     if st.get("models_checkpointed_in_unfinished_shards"):
         lines.append(f"  {st['models_checkpointed_in_unfinished_shards']} model(s) checkpointed in unfinished "
                      "shards (kept by a resumed build)")
+    if st["datasheet"]:
+        lines.append(f"  datasheet {st['datasheet']}")
     if st["in_progress_temporaries"]:
         lines.append(f"  {st['in_progress_temporaries']} shard(s) being written now")
     return "\n".join(lines)
