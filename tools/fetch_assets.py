@@ -3,6 +3,7 @@
 
     python tools/fetch_assets.py --cache ~/.cache/wireframe100k/assets [--only NAME ...]
                                  [--manifest FILE ...] [--update-manifest] [--force]
+                                 [--pin LIST.json [--val-fraction F] [--test-fraction F]]
 
 Each download goes to ``CACHE/.downloads/<name>.part``; an interrupted one resumes from where it
 stopped (HTTP Range) on the next run, or starts over if the server ignores ranges. The complete
@@ -11,8 +12,10 @@ final name; a mismatch removes the download. Where the manifest has no checksum 
 computed is printed, and ``--update-manifest`` writes it (and the size) into the manifest.
 HDRIs land at ``CACHE/hdris/<name>.<ext>``; texture archives (ambientCG zips) are unpacked to
 ``CACHE/textures/<name>/<role>.<ext>`` for the roles the manifest maps (``color``, ``roughness``),
-the layout ``wireframe100k.scene.assets`` reads. Exit code 0 when every asset is present after
-the run, 1 otherwise.
+the layout ``wireframe100k.scene.assets`` reads. ``--pin`` then writes a pinned asset list of the
+fetched assets (each installed file's sha256, a held-out split per asset) that a recipe names as
+``assets.library`` (``wireframe100k.scene.pin_cache``). Exit code 0 when every asset is present
+after the run (and the list written), 1 otherwise.
 """
 
 from __future__ import annotations
@@ -224,6 +227,10 @@ def main(argv=None) -> int:
                     help="record computed sha256 and size of entries that have none")
     ap.add_argument("--retries", type=int, default=2, help="resume attempts after a broken transfer")
     ap.add_argument("--timeout", type=float, default=60.0, help="seconds without data before giving up")
+    ap.add_argument("--pin", type=Path, metavar="LIST", help="write the pinned asset list of the fetched "
+                    "assets here (a recipe's assets.library)")
+    ap.add_argument("--val-fraction", type=float, default=0.1, help="--pin: share held out for val, per kind")
+    ap.add_argument("--test-fraction", type=float, default=0.1, help="--pin: share held out for test, per kind")
     args = ap.parse_args(argv)
     manifests = args.manifest or sorted(MANIFEST_DIR.glob("*.json"))
     failed = 0
@@ -257,6 +264,17 @@ def main(argv=None) -> int:
             if n:
                 print(f"{manifest}: recorded sha256 and size of {n} asset(s)")
     print(f"{len(plan) - failed} of {len(plan)} assets present in {args.cache}")
+    if args.pin and not failed:
+        from wireframe100k.scene import pin_cache
+
+        names = [e["name"] for _, e in plan]
+        sources = sorted({str(m) for m, _ in plan})
+        pinned = pin_cache(args.cache, args.pin, args.val_fraction, args.test_fraction,
+                           source=f"tools/fetch_assets.py from {', '.join(sources)}", names=names)
+        print(f"{args.pin}: pinned {len(pinned['assets'])} asset(s); set the recipe's assets.library to it "
+              f"and assets.cache_dir (or ${'WIREFRAME100K_ASSET_CACHE'}) to {args.cache}")
+    elif args.pin:
+        print(f"error: {args.pin} not written: {failed} asset(s) missing", file=sys.stderr)
     return 1 if failed else 0
 
 

@@ -73,9 +73,19 @@ class ViewsConfig(_Section):
 
 
 class CameraConfig(_Section):
-    """Camera sampling around the object's bounding-box centre (angles in degrees)."""
+    """Camera sampling around the object's bounding-box centre (angles in degrees).
 
-    distance: tuple[float, float] = _range(1.5, 3.5)
+    ``framing: whole`` (default): the distance is ``distance_scale`` times the distance at which the
+    object's bounding sphere just fits the image with ``margin`` to spare, so every view holds the
+    whole object; ``framing: free``: the distance is ``distance`` metres, and views may crop it.
+    """
+
+    framing: Literal["whole", "free"] = "whole"
+    distance_scale: tuple[float, float] = Field(default=(1.0, 1.6), description="[min, max] multiple of "
+                                                "the fitting distance (framing: whole)")
+    margin: float = Field(default=0.05, ge=0, lt=1, description="framing: whole: share of the image's "
+                          "half-size kept free around the bounding sphere")
+    distance: tuple[float, float] = Field(default=(1.5, 3.5), description="[min, max] m (framing: free)")
     elevation_deg: tuple[float, float] = _range(25.0, 65.0)
     roll_deg: tuple[float, float] = _range(0.0, 0.0)
     fov_deg: tuple[float, float] = Field(default=(40.0, 40.0), description="horizontal FOV range")
@@ -147,18 +157,81 @@ class GroundConfig(_Section):
     roughness: tuple[float, float] = _range(0.3, 1.0)
 
 
-class AssetsConfig(_Section):
-    cache_dir: str | None = Field(default=None, description="downloaded HDRIs and textures")
-    split: Literal["train", "val", "test"] = "train"
-    required: list[str] = Field(default_factory=list, description="asset names that must be present")
-    val_fraction: float = Field(default=0.1, ge=0, le=1, description="share of assets held out for val "
-                                "(by a stable hash of the asset name)")
-    test_fraction: float = Field(default=0.1, ge=0, le=1, description="share held out for test")
+EMBEDDED_LIBRARY = Path(__file__).parent / "scene" / "embedded_hdris.json"
+PINNED_SCHEMA = "wireframe100k.assets.pinned/1"
+
+
+class PinnedAsset(_Section):
+    """One asset of a pinned list: its files (role -> path relative to the list's root: ``hdri``, or
+    ``color`` and optional ``roughness``), each file's sha256, and its held-out split."""
+
+    name: str = Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
+    kind: Literal["hdri", "texture"]
+    split: Literal["train", "val", "test"]
+    files: dict[str, str]
+    sha256: dict[str, str]
 
     @model_validator(mode="after")
-    def _fractions(self):
-        if self.val_fraction + self.test_fraction > 1:
-            raise ValueError("assets.val_fraction + assets.test_fraction must be at most 1")
+    def _roles(self):
+        roles = {"hdri"} if self.kind == "hdri" else {"color", "roughness"}
+        if not set(self.files) <= roles or ("hdri" if self.kind == "hdri" else "color") not in self.files:
+            raise ValueError(f"asset {self.name!r}: a {self.kind} has files {sorted(roles)} (got {sorted(self.files)})")
+        if set(self.sha256) != set(self.files):
+            raise ValueError(f"asset {self.name!r}: needs a sha256 for each file")
+        return self
+
+
+def _read_pinned(library: str) -> dict:
+    """The ``root`` and ``pinned`` fields of an assets section, from its ``library``."""
+    if library == "none":
+        return {"root": None, "pinned": ()}
+    path = EMBEDDED_LIBRARY if library == "embedded" else Path(library)
+    try:
+        data = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise ValueError(f"assets.library: pinned asset list {path} not found") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise ValueError(f"assets.library: cannot read pinned asset list {path} ({e})") from None
+    if not isinstance(data, dict) or data.get("schema") != PINNED_SCHEMA or data.get("root") not in (
+            "bpy_datafiles", "cache") or not isinstance(data.get("assets"), list):
+        raise ValueError(f"assets.library: {path} is not a {PINNED_SCHEMA} list (schema, root "
+                         "'bpy_datafiles' | 'cache', assets)")
+    # A list may carry provenance (bytes, source page, licence); the recipe keeps what draws depend on.
+    keys = ("name", "kind", "split", "files", "sha256")
+    return {"root": data["root"], "pinned": [{k: a[k] for k in keys if k in a} if isinstance(a, dict) else a
+                                             for a in data["assets"]]}
+
+
+class AssetsConfig(_Section):
+    """The HDRIs and textures a split may draw: a pinned list (names, files, sha256, held-out split),
+    read into the recipe so that the recipe hash covers every name and checksum. The list's files
+    live in bpy's own datafiles folder (``root: bpy_datafiles``, the embedded HDRIs) or in an asset
+    cache (``root: cache``: ``cache_dir``, else the environment variable WIREFRAME100K_ASSET_CACHE).
+    A listed file missing or with another checksum is an error before any render; files in the
+    cache that the list does not name are never drawn."""
+
+    library: str = Field(default="embedded", description="embedded: the eight HDRIs that ship with bpy; "
+                         "none: no assets (Blender's sky, procedural textures); else a pinned list file "
+                         "(tools/fetch_assets.py --pin)")
+    cache_dir: str | None = Field(default=None, description="asset cache of a 'cache' list")
+    split: Literal["train", "val", "test"] = "train"
+    root: Literal["bpy_datafiles", "cache"] | None = Field(default=None, description="read from the list")
+    pinned: tuple[PinnedAsset, ...] = Field(default=(), description="read from the list; a value given is "
+                                            "replaced by the list's")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _read_library(cls, data):
+        if isinstance(data, dict):
+            data = {**data, **_read_pinned(str(data.get("library", "embedded")))}
+        return data
+
+    @model_validator(mode="after")
+    def _unique(self):
+        names = [a.name for a in self.pinned]
+        dup = sorted({n for n in names if names.count(n) > 1})
+        if dup:
+            raise ValueError(f"assets.library lists {', '.join(dup)} more than once")
         return self
 
 

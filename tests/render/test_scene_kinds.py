@@ -12,7 +12,7 @@ import trimesh
 from wireframe100k import layout
 from wireframe100k.scene import AssetLibrary, sample_scene
 
-from .conftest import tiny_recipe
+from .conftest import _scene_conftest, tiny_recipe
 
 pytestmark = pytest.mark.slow
 
@@ -23,7 +23,7 @@ def test_hdri_and_image_textures_from_the_cache(worker, box_ply, tmp_path, asset
         lighting={"hdri_probability": 1.0, "environment_tint": (0.0, 0.0), "hdri_strength": (1.0, 1.0)},
         materials={"texture_probability": 1.0, "texture_kinds": ["image"]},
         ground={"texture_probability": 1.0, "image_probability": 1.0},
-        assets={"cache_dir": str(asset_cache), "val_fraction": 0.0, "test_fraction": 0.0})
+        assets=_scene_conftest().cache_assets(asset_cache, _scene_conftest().pin(asset_cache, tmp_path / "p.json")))
     scene = sample_scene(recipe, "box", trimesh.load(box_ply).bounds)
     assert scene["lighting"]["hdri"]["name"] == "red_sky"
     assert scene["material"]["texture"]["kind"] == scene["ground"]["texture"]["kind"] == "image"
@@ -35,7 +35,7 @@ def test_hdri_and_image_textures_from_the_cache(worker, box_ply, tmp_path, asset
     white = copy.deepcopy(scene)
     (asset_cache / "hdris" / "white.hdr").write_bytes(
         _white_hdr(asset_cache / "hdris" / "red_sky.hdr"))
-    white["lighting"]["hdri"] = AssetLibrary.scan(asset_cache).hdris[1].to_dict()
+    white["lighting"]["hdri"] = AssetLibrary.scan(asset_cache).hdris[1].to_dict()  # no checksum: not checked
     worker.render(box_ply, white, tmp_path / "white")
     rgb_w = layout.read_rgb(tmp_path / "white" / "v000.rgb.png").reshape(-1, 3).astype(float)
     assert rgb_w[:, 0].mean() < 1.5 * rgb_w[:, 1].mean()

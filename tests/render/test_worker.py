@@ -17,7 +17,7 @@ from wireframe100k.errors import RenderError
 from wireframe100k.render import RenderWorker
 from wireframe100k.scene import sample_scene
 
-from .conftest import tiny_recipe
+from .conftest import _scene_conftest, tiny_recipe
 
 pytestmark = pytest.mark.slow
 
@@ -134,7 +134,9 @@ def test_non_square_pixels_refused_before_writing(worker, box_ply, tmp_path):
 
 
 def test_missing_asset_file_at_render_time(worker, box_ply, tmp_path, asset_cache):
-    recipe = tiny_recipe(lighting={"hdri_probability": 1.0}, assets={"cache_dir": str(asset_cache)})
+    listed = _scene_conftest().pin(asset_cache, tmp_path / "pinned.json")
+    recipe = tiny_recipe(lighting={"hdri_probability": 1.0},
+                         assets=_scene_conftest().cache_assets(asset_cache, listed))
     scene = sample_scene(recipe, "box", trimesh.load(box_ply).bounds)
     hdri = asset_cache / scene["lighting"]["hdri"]["files"]["hdri"]
     moved = hdri.with_name("moved-away")

@@ -1,4 +1,5 @@
-"""An asset cache written by the test itself: a Radiance .hdr (OpenCV writes them) and textures."""
+"""An asset cache written by the test itself (a Radiance .hdr, which OpenCV writes, and textures) and
+its pinned list."""
 
 from __future__ import annotations
 
@@ -25,6 +26,25 @@ def write_asset_cache(root, hdri_rgb=(2.0, 0.15, 0.1)):
     return root
 
 
+def pin(cache, list_path, val_fraction=0.0, test_fraction=0.0):
+    """The pinned list of everything in ``cache`` (all train by default), written to ``list_path``."""
+    from wireframe100k.scene import pin_cache
+
+    pin_cache(cache, list_path, val_fraction, test_fraction, source="test")
+    return list_path
+
+
+def cache_assets(cache, list_path) -> dict:
+    """A recipe's ``assets`` section for a cache and its pinned list."""
+    return {"library": str(list_path), "cache_dir": str(cache)}
+
+
 @pytest.fixture
 def asset_cache(tmp_path):
     return write_asset_cache(tmp_path / "assets")
+
+
+@pytest.fixture
+def pinned_assets(asset_cache, tmp_path):
+    """The ``assets`` section of a recipe drawing from ``asset_cache``'s pinned list (all train)."""
+    return cache_assets(asset_cache, pin(asset_cache, tmp_path / "pinned.json"))

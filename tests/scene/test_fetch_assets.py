@@ -20,7 +20,8 @@ import cv2
 import numpy as np
 import pytest
 
-from wireframe100k.scene import AssetLibrary, asset_split
+from wireframe100k.recipe import Recipe
+from wireframe100k.scene import AssetLibrary, assign_splits, load_library
 
 REPO = Path(__file__).resolve().parents[2]
 _spec = importlib.util.spec_from_file_location("fetch_assets", REPO / "tools" / "fetch_assets.py")
@@ -188,5 +189,25 @@ def test_shipped_manifests_are_valid_cc0_and_split():
     assert len({e["name"] for e in entries}) == len(entries)
     assert all(e["license"] == "CC0-1.0" and e["url"].startswith("https://") for e in entries)
     assert all(("sha256" in e) and ("bytes" in e) for e in entries)
-    splits = {asset_split(e["name"], 0.1, 0.1) for e in entries}
-    assert "train" in splits and splits & {"val", "test"}  # some are held out at the defaults
+    for kind in ("hdri", "texture"):  # pinned at the defaults, each split gets assets of each kind
+        splits = assign_splits([e["name"] for e in entries if e["kind"] == kind], 0.1, 0.1)
+        assert set(splits.values()) == {"train", "val", "test"}
+
+
+def test_pin_writes_a_list_a_recipe_draws_from(tmp_path, server, capsys):
+    m = _manifest(tmp_path, server)
+    cache, listed = tmp_path / "cache", tmp_path / "lists" / "pinned.json"
+    (cache / "hdris").mkdir(parents=True)
+    (cache / "hdris" / "unlisted.hdr").write_bytes(server.files["/HDRIs/sky_1k.hdr"])
+    assert fetch.main(["--manifest", str(m), "--cache", str(cache), "--pin", str(listed)]) == 0
+    assert "pinned 2 asset(s)" in capsys.readouterr().out
+    data = json.loads(listed.read_text())
+    assert [(a["name"], a["kind"], a["split"]) for a in data["assets"]] == [
+        ("sky", "hdri", "train"), ("Tex001", "texture", "train")]  # one of a kind stays train
+    tex = data["assets"][1]
+    assert tex["sha256"]["color"] == hashlib.sha256((cache / tex["files"]["color"]).read_bytes()).hexdigest()
+    recipe = Recipe(name="x").with_overrides(assets={"library": str(listed), "cache_dir": str(cache)})
+    assert load_library(recipe.assets).names == {"sky", "Tex001"}  # not the unlisted HDRI
+    del server.files["/get?file=Tex001_1K-JPG.zip"]
+    assert fetch.main(["--manifest", str(m), "--cache", str(tmp_path / "c2"), "--pin", str(tmp_path / "p2.json")]) == 1
+    assert not (tmp_path / "p2.json").exists() and "not written" in capsys.readouterr().err

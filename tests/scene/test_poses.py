@@ -19,7 +19,7 @@ BBOX = np.array([[-0.5, -0.3, 0.0], [0.5, 0.3, 0.4]])
 
 
 def test_sampled_cameras_look_at_the_box_centre_within_ranges(rng):
-    cfg = CameraConfig(distance=(1.5, 3.5), elevation_deg=(25, 65), fov_deg=(30, 50))
+    cfg = CameraConfig(framing="free", distance=(1.5, 3.5), elevation_deg=(25, 65), fov_deg=(30, 50))
     views = sample_cameras(cfg, 96, 64, 50, BBOX, rng)
     assert len(views) == 50
     centre = BBOX.mean(axis=0)
@@ -60,8 +60,8 @@ def test_roll_turns_the_image(rng):
 
 
 def test_one_option_does_not_shift_the_others(rng):
-    a = sample_cameras(CameraConfig(), 64, 64, 8, BBOX, np.random.default_rng(5))
-    b = sample_cameras(CameraConfig(roll_deg=(-10, 10), fov_deg=(35, 45)), 64, 64, 8, BBOX,
+    a = sample_cameras(CameraConfig(framing="free"), 64, 64, 8, BBOX, np.random.default_rng(5))
+    b = sample_cameras(CameraConfig(framing="free", roll_deg=(-10, 10), fov_deg=(35, 45)), 64, 64, 8, BBOX,
                        np.random.default_rng(5))
     for x, y in zip(a, b):
         assert (x["azimuth_deg"], x["elevation_deg"], x["distance"]) == \

@@ -1,4 +1,4 @@
-"""sample_scene: deterministic from (recipe, model id), JSON-able, uses cached assets when there
+"""sample_scene: deterministic from (recipe, model id), JSON-able, uses the pinned assets when there
 are some and the procedural fallbacks when not, explicit cameras, and clear errors."""
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from wireframe100k import layout
 from wireframe100k.cameras import w2c_to_c2w_opengl
 from wireframe100k.errors import RecipeError, RenderError
 from wireframe100k.recipe import Recipe
-from wireframe100k.scene import SCENE_SCHEMA, AssetLibrary, cameras_from_scene, sample_scene
+from wireframe100k.scene import SCENE_SCHEMA, cameras_from_scene, sample_scene
 
 BBOX = [[-0.5, -0.4, 0.0], [0.5, 0.4, 0.3]]
 
@@ -46,7 +46,7 @@ def test_sections_draw_from_their_own_streams():
 def test_without_assets_the_procedural_fallbacks_serve():
     kinds = {"lighting": set(), "texture": set(), "ground": set()}
     for i in range(40):
-        s = sample_scene(_recipe(), f"m{i}", BBOX)
+        s = sample_scene(_recipe(assets={"library": "none"}), f"m{i}", BBOX)
         kinds["lighting"].add(s["lighting"]["kind"])
         kinds["texture"].add((s["material"]["texture"] or {}).get("kind"))
         kinds["ground"].add((s["ground"]["texture"] or {}).get("kind"))
@@ -55,32 +55,26 @@ def test_without_assets_the_procedural_fallbacks_serve():
     assert kinds["ground"] == {None, "checker", "tiles", "noise", "voronoi"}
 
 
-def test_cached_assets_are_used_and_recorded(asset_cache):
+def test_pinned_assets_are_used_and_recorded(asset_cache, pinned_assets, tmp_path):
     r = _recipe(lighting={"hdri_probability": 1.0},
                 materials={"texture_probability": 1.0, "texture_kinds": ["image"]},
                 ground={"texture_probability": 1.0, "image_probability": 1.0},
-                assets={"cache_dir": str(asset_cache), "val_fraction": 0.0, "test_fraction": 0.0})
+                assets=pinned_assets)
     s = sample_scene(r, "m", BBOX)
-    assert s["assets"] == {"cache_dir": str(asset_cache), "split": "train"}
+    assert s["assets"] == {"library": pinned_assets["library"], "root": "cache",
+                           "cache_dir": str(asset_cache), "split": "train"}
     assert s["lighting"]["kind"] == "hdri"
-    assert s["lighting"]["hdri"] == {"name": "red_sky", "files": {"hdri": "hdris/red_sky.hdr"}}
+    hdri = s["lighting"]["hdri"]
+    assert hdri["name"] == "red_sky" and hdri["files"] == {"hdri": "hdris/red_sky.hdr"}
+    assert len(hdri["sha256"]["hdri"]) == 64
     assert 0 <= s["lighting"]["rotation_deg"] < 360 and 0.6 <= s["lighting"]["strength"] <= 1.6
     assert s["material"]["texture"]["image"]["name"] in {"checker_png", "stripes_jpg"}
     assert s["ground"]["texture"]["kind"] == "image"
-    # An explicit library gives the same draws; its root is what the scene records.
-    s2 = sample_scene(r, "m", BBOX, assets=AssetLibrary.scan(asset_cache, 0.0, 0.0))
-    assert s2 == s
     # Assets held out for val are not drawn for train.
-    held = sample_scene(r.with_overrides(assets={"val_fraction": 1.0}), "m", BBOX)
-    assert held["lighting"]["kind"] == "sky"
+    from .conftest import cache_assets, pin
 
-
-def test_missing_required_assets_are_named(asset_cache):
-    r = _recipe(assets={"cache_dir": str(asset_cache), "required": ["red_sky", "wood_01"]})
-    with pytest.raises(RenderError, match="wood_01"):
-        sample_scene(r, "m", BBOX)
-    with pytest.raises(RenderError, match="wood_01"):
-        sample_scene(r, "m", BBOX, assets=AssetLibrary.scan(asset_cache))
+    held = cache_assets(asset_cache, pin(asset_cache, tmp_path / "val.json", val_fraction=1.0))
+    assert sample_scene(r.with_overrides(assets=held), "m", BBOX)["lighting"]["kind"] == "sky"
 
 
 def test_explicit_cameras_from_the_recipe(tmp_path):

@@ -16,6 +16,7 @@ from mathutils import Euler, Matrix, Vector
 
 from ..cameras import w2c_to_c2w_opengl
 from ..errors import RenderError
+from ..scene.assets import CACHE_ENV, check_file
 from .camera import blender_camera_params
 
 OBJECT_PASS_INDEX = 1
@@ -80,13 +81,16 @@ def reset() -> None:
     bpy.ops.wm.read_factory_settings(use_empty=True)
 
 
-def _load_image(root: Path | None, rel: str, non_color: bool = False):
+def _load_image(root: Path | None, rel: str, sha256: str | None, non_color: bool = False):
+    """An asset image, its checksum checked first when the scene records one."""
     if root is None:
         raise RenderError(f"the scene uses asset file '{rel}' but no asset folder is known "
-                          "(set assets.cache_dir)")
+                          f"(set assets.cache_dir or ${CACHE_ENV})")
     path = (root / rel).resolve()
     if not path.is_file():
         raise RenderError("asset file missing from the asset cache", path=path)
+    if sha256 is not None:
+        check_file(root, rel, sha256, stage="render")
     try:
         img = bpy.data.images.load(str(path), check_existing=True)
     except RuntimeError as e:
@@ -96,8 +100,13 @@ def _load_image(root: Path | None, rel: str, non_color: bool = False):
     return img
 
 
-def add_mesh_object(vertices: np.ndarray, faces: np.ndarray):
-    """The object: a mesh of ``vertices`` (V, 3) m and triangle ``faces`` (F, 3), pass index 1."""
+def add_mesh_object(vertices: np.ndarray, faces: np.ndarray, normals: np.ndarray | None = None):
+    """The object: a mesh of ``vertices`` (V, 3) m and triangle ``faces`` (F, 3), pass index 1.
+
+    ``normals`` (V, 3): the exact surface normals (``mesh.ply``'s), set as custom normals so that
+    a smooth border between two B-rep faces (which share no vertex) shades smooth; without them
+    Blender computes normals from the facets, sharp across edges above ``SHARP_ANGLE_DEG``.
+    """
     me = bpy.data.meshes.new("object")
     me.vertices.add(len(vertices))
     me.vertices.foreach_set("co", np.ascontiguousarray(vertices, dtype=np.float32).ravel())
@@ -107,7 +116,10 @@ def add_mesh_object(vertices: np.ndarray, faces: np.ndarray):
     me.polygons.foreach_set("loop_start", np.arange(0, faces.size, 3, dtype=np.int32))
     me.polygons.foreach_set("use_smooth", np.ones(len(faces), dtype=bool))
     me.update(calc_edges=True)
-    me.set_sharp_from_angle(angle=math.radians(SHARP_ANGLE_DEG))
+    if normals is None:
+        me.set_sharp_from_angle(angle=math.radians(SHARP_ANGLE_DEG))
+    else:
+        me.normals_split_custom_set_from_vertices(np.ascontiguousarray(normals, dtype=np.float32))
     obj = bpy.data.objects.new("object", me)
     obj.pass_index = OBJECT_PASS_INDEX
     bpy.context.scene.collection.objects.link(obj)
@@ -195,12 +207,14 @@ def object_material(mat: dict, assets_root: Path | None):
     elif kind == "image":
         files = tex["image"]["files"]
         co = _texture_coords(n, frame, (s, s, s))
-        img = n.add("ShaderNodeTexImage", image=_load_image(assets_root, files["color"]),
+        sums = tex["image"].get("sha256", {})
+        img = n.add("ShaderNodeTexImage", image=_load_image(assets_root, files["color"], sums.get("color")),
                     projection="BOX", projection_blend=0.2, extension="REPEAT")
         n.link(co, img.inputs["Vector"])
         n.link(n.mix_rgb(float(tex["tint"]), img.outputs["Color"], _rgba(base)), bsdf.inputs["Base Color"])
         if "roughness" in files:
-            r = n.add("ShaderNodeTexImage", image=_load_image(assets_root, files["roughness"], True),
+            r = n.add("ShaderNodeTexImage", image=_load_image(assets_root, files["roughness"],
+                                                              sums.get("roughness"), True),
                       projection="BOX", projection_blend=0.2, extension="REPEAT")
             n.link(co, r.inputs["Vector"])
             n.link(r.outputs["Color"], bsdf.inputs["Roughness"])
@@ -236,13 +250,14 @@ def add_ground(ground: dict, assets_root: Path | None):
         kind = tex["kind"]
         c1, c2 = _rgba(ground["color"]), _rgba(tex.get("color2", ground["color"]))
         if kind == "image":
-            files = tex["image"]["files"]
-            img = n.add("ShaderNodeTexImage", image=_load_image(assets_root, files["color"]),
+            files, sums = tex["image"]["files"], tex["image"].get("sha256", {})
+            img = n.add("ShaderNodeTexImage", image=_load_image(assets_root, files["color"], sums.get("color")),
                         projection="FLAT", extension="REPEAT")
             n.link(co, img.inputs["Vector"])
             color = img.outputs["Color"]
             if "roughness" in files:
-                r = n.add("ShaderNodeTexImage", image=_load_image(assets_root, files["roughness"], True),
+                r = n.add("ShaderNodeTexImage", image=_load_image(assets_root, files["roughness"],
+                                                                  sums.get("roughness"), True),
                           projection="FLAT", extension="REPEAT")
                 n.link(co, r.inputs["Vector"])
                 n.link(r.outputs["Color"], bsdf.inputs["Roughness"])
@@ -281,7 +296,9 @@ def setup_world(lighting: dict, assets_root: Path | None) -> None:
         tc = n.add("ShaderNodeTexCoord")
         mp = n.add("ShaderNodeMapping", vector_type="POINT")
         mp.inputs["Rotation"].default_value = (0.0, 0.0, math.radians(lighting["rotation_deg"]))
-        env = n.add("ShaderNodeTexEnvironment", image=_load_image(assets_root, lighting["hdri"]["files"]["hdri"]))
+        hdri = lighting["hdri"]
+        env = n.add("ShaderNodeTexEnvironment", image=_load_image(assets_root, hdri["files"]["hdri"],
+                                                                  hdri.get("sha256", {}).get("hdri")))
         n.link(tc.outputs["Generated"], mp.inputs["Vector"])
         n.link(mp.outputs["Vector"], env.inputs["Vector"])
         color = env.outputs["Color"]

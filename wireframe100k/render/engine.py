@@ -17,6 +17,8 @@ import numpy as np
 
 from .. import layout
 from ..errors import RenderError
+from ..scene.assets import CACHE_ENV
+from ..scene.framing import border_share
 from . import blender_scene as bs
 from .camera import blender_camera_params
 from .passes import read_passes
@@ -24,20 +26,34 @@ from .passes import read_passes
 GPU_BACKENDS = ("OPTIX", "CUDA", "HIP", "ONEAPI", "METAL")
 
 
-def load_mesh(path) -> tuple[np.ndarray, np.ndarray]:
-    """Vertices (V, 3) float64 and triangles (F, 3) int64 of a mesh file, or ``RenderError`` if it
-    is missing, unreadable, empty, has non-finite vertices or faces indexing no vertex."""
+def load_mesh(path) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """Vertices (V, 3) float64, triangles (F, 3) int64 and vertex normals (V, 3) float64 (None
+    where the file has none) of a mesh file, or ``RenderError`` if it is missing, unreadable,
+    empty, has non-finite vertices or normals, or faces indexing no vertex."""
     import trimesh
 
     path = Path(path)
     if not path.is_file():
         raise RenderError("mesh file not found", path=path)
+    N = None
     try:
-        mesh = trimesh.load(path, process=False, force="mesh")
-        V = np.asarray(mesh.vertices, dtype=np.float64).reshape(-1, 3)
-        F = np.asarray(mesh.faces, dtype=np.int64).reshape(-1, 3)
+        if path.suffix.lower() == ".ply":  # read directly: keeps the file's normals as they are
+            with open(path, "rb") as f:
+                kw = trimesh.exchange.ply.load_ply(f)
+            empty = np.zeros((0, 3))
+            V, F, N = kw.get("vertices", empty), kw.get("faces", empty), kw.get("vertex_normals")
+        else:
+            mesh = trimesh.load(path, process=False, force="mesh")
+            V, F = mesh.vertices, mesh.faces
+        V = np.asarray(V, dtype=np.float64).reshape(-1, 3)
+        F = np.asarray(F, dtype=np.int64).reshape(-1, 3)
     except Exception as e:  # trimesh raises many types for a bad file
         raise RenderError(f"cannot read the mesh ({type(e).__name__}: {e})", path=path) from None
+    if N is not None:
+        N = np.asarray(N, dtype=np.float64)
+        if N.shape != V.shape or not np.all(np.isfinite(N)):
+            raise RenderError(f"mesh vertex normals have shape {N.shape} for {len(V)} vertices or are "
+                              "not finite", path=path)
     if len(F) == 0 or len(V) == 0:
         raise RenderError("mesh has no triangles: nothing to render", path=path)
     bad = ~np.isfinite(V).all(axis=1)
@@ -46,7 +62,7 @@ def load_mesh(path) -> tuple[np.ndarray, np.ndarray]:
                           "coordinates", path=path)
     if F.min() < 0 or F.max() >= len(V):
         raise RenderError(f"mesh faces index vertices outside 0..{len(V) - 1}", path=path)
-    return V, F
+    return V, F, N
 
 
 def prepare_out_dir(out_dir: Path) -> None:
@@ -98,7 +114,6 @@ def configure(settings: dict, backend: str, threads: int) -> None:
         cy.denoiser = "OPENIMAGEDENOISE"
     cy.max_bounces = int(settings["max_bounces"])
     cy.filter_width = float(settings["filter_width_px"])
-    cy.seed = 0
     r = s.render
     r.use_persistent_data = True
     r.threads_mode = "FIXED" if threads > 0 else "AUTO"
@@ -135,18 +150,40 @@ def check_views(views: list[dict], where) -> None:
                               "cannot write", path=where)
 
 
+def assets_root(scene: dict, assets_dir=None) -> Path | None:
+    """Where the scene's asset files are: ``assets_dir`` if given; bpy's own datafiles folder for
+    the embedded HDRIs; else the scene's ``assets.cache_dir`` or ``$WIREFRAME100K_ASSET_CACHE``."""
+    if assets_dir is not None:
+        return Path(assets_dir)
+    assets = scene.get("assets", {})
+    if assets.get("root") == "bpy_datafiles":
+        return Path(bpy.utils.system_resource("DATAFILES"))
+    cache = assets.get("cache_dir") or os.environ.get(CACHE_ENV)
+    return None if not cache else Path(cache).expanduser()
+
+
 def build(V: np.ndarray, F: np.ndarray, scene: dict, assets_root: Path | None, device: str,
-          threads: int):
-    """A fresh Blender scene for ``scene`` with the mesh (V, F); returns (camera, backend)."""
+          threads: int, normals: np.ndarray | None = None):
+    """A fresh Blender scene for ``scene`` with the mesh (V, F, optional vertex normals);
+    returns (camera, backend)."""
     bs.reset()
     backend = select_device(device)
     configure(scene["render"], backend, threads)
-    obj = bs.add_mesh_object(V, F)
+    obj = bs.add_mesh_object(V, F, normals)
     obj.data.materials.append(bs.object_material(scene["material"], assets_root))
     if scene["ground"].get("enabled"):
         bs.add_ground(scene["ground"], assets_root)
     bs.setup_world(scene["lighting"], assets_root)
     return bs.add_camera(), backend
+
+
+def _view_json(view: dict, fg: np.ndarray) -> dict:
+    """``vNNN.view.json``: the camera, its Cycles seed, whether the bbox is in frame, and the share
+    of the image border the object covers (``scene.framing.border_share``)."""
+    out = {k: view[k] for k in ("K", "w2c", "width", "height")}
+    out.update({k: view[k] for k in ("in_frame", "seed") if k in view})
+    out["fg_border_share"] = border_share(fg)
+    return out
 
 
 def _write(path: Path, write, data, written: list) -> None:
@@ -173,9 +210,8 @@ def render_model(mesh_path, scene: dict, out_dir, scratch_dir, device: str = "cp
         raise RenderError("the scene has no cameras", path=out_dir)
     check_views(views, mesh_path)
     prepare_out_dir(out_dir)
-    V, F = load_mesh(mesh_path)
-    root = assets_dir if assets_dir is not None else scene.get("assets", {}).get("cache_dir")
-    cam, backend = build(V, F, scene, None if root is None else Path(root), device, threads)
+    V, F, N = load_mesh(mesh_path)
+    cam, backend = build(V, F, scene, assets_root(scene, assets_dir), device, threads, N)
     times = {"scene_build": time.perf_counter() - t0, "cycles": 0.0, "cycles_sync": 0.0,
              "cycles_render": 0.0, "write": 0.0}
     exr = scratch / f"render-{os.getpid()}.exr"
@@ -183,6 +219,7 @@ def render_model(mesh_path, scene: dict, out_dir, scratch_dir, device: str = "cp
     try:
         for i, view in enumerate(views):
             bs.set_view(cam, view)
+            bpy.context.scene.cycles.seed = int(view.get("seed", 0))  # the view's own noise pattern
             bpy.context.scene.render.filepath = str(exr)
             exr.unlink(missing_ok=True)
             t = time.perf_counter()
@@ -197,8 +234,7 @@ def render_model(mesh_path, scene: dict, out_dir, scratch_dir, device: str = "cp
             for suffix, write, data in (("rgb.png", layout.write_rgb, p["rgb"]),
                                         ("depth.exr", layout.write_depth, p["depth"]),
                                         ("fg.png", layout.write_fg, p["fg"]),
-                                        ("view.json", layout.write_json,
-                                         {k: view[k] for k in ("K", "w2c", "width", "height")})):
+                                        ("view.json", layout.write_json, _view_json(view, p["fg"]))):
                 _write(out_dir / layout.view_name(i, suffix), write, data, written)
             times["write"] += time.perf_counter() - t
         _write(out_dir / layout.SCENE_FILE, layout.write_json,

@@ -5,10 +5,12 @@
 what the dict says and draws nothing itself.
 """
 
-from .assets import Asset, AssetLibrary, asset_split, load_library
+from .assets import Asset, AssetLibrary, assign_splits, bpy_datafiles, library_root, load_library, pin_cache
+from .framing import border_share, fit_distance, in_frame
 from .poses import cameras_from_transforms, sample_cameras, unit_cube_transform
-from .sample import SCENE_SCHEMA, cameras_from_scene, render_settings, sample_scene
+from .sample import SCENE_SCHEMA, cameras_from_scene, render_settings, sample_scene, view_seed
 
-__all__ = ["Asset", "AssetLibrary", "asset_split", "load_library", "cameras_from_transforms",
+__all__ = ["Asset", "AssetLibrary", "assign_splits", "bpy_datafiles", "library_root", "load_library",
+           "pin_cache", "border_share", "fit_distance", "in_frame", "cameras_from_transforms",
            "sample_cameras", "unit_cube_transform", "SCENE_SCHEMA", "cameras_from_scene",
-           "render_settings", "sample_scene"]
+           "render_settings", "sample_scene", "view_seed"]

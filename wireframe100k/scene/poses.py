@@ -12,6 +12,7 @@ import numpy as np
 
 from ..cameras import Camera, c2w_opengl_to_w2c, focal_from_fov, intrinsics, look_at
 from ..errors import RecipeError
+from .framing import bounding_radius, fit_distance
 
 
 def _r(x, nd: int = 12):
@@ -24,19 +25,23 @@ def _r(x, nd: int = 12):
 
 def sample_cameras(cfg, width: int, height: int, count: int, bbox, rng: np.random.Generator) -> list[dict]:
     """``count`` cameras looking at the centre of ``bbox`` ((2, 3) world min/max), per ``cfg``
-    (a ``recipe.CameraConfig``): distance (m) and elevation, roll and horizontal FOV (degrees)
-    uniform in their ranges; azimuth stratified (``count`` equal sectors from a random start, one
-    jittered sample in each) or uniform. Returns per view a dict with ``K``, ``w2c``, ``width``,
-    ``height`` (``cameras.Camera.to_dict``) and the sampled ``azimuth_deg``, ``elevation_deg``,
-    ``distance``, ``roll_deg``, ``fov_deg``.
+    (a ``recipe.CameraConfig``): elevation, roll and horizontal FOV (degrees) uniform in their
+    ranges; azimuth stratified (``count`` equal sectors from a random start, one jittered sample in
+    each) or uniform; distance (m) uniform in ``cfg.distance`` (``framing: free``) or, by default
+    (``framing: whole``), uniform in ``cfg.distance_scale`` times the distance at which the bbox's
+    bounding sphere fits the view with ``cfg.margin`` (``framing.fit_distance``), so the whole
+    object is in every view. Returns per view a dict with ``K``, ``w2c``, ``width``, ``height``
+    (``cameras.Camera.to_dict``) and the sampled ``azimuth_deg``, ``elevation_deg``, ``distance``,
+    ``roll_deg``, ``fov_deg``.
     """
     bbox = np.asarray(bbox, dtype=np.float64).reshape(2, 3)
     target = bbox.mean(axis=0)
+    radius = bounding_radius(bbox)
     # Every array is drawn whatever the options, so one option never shifts another's values.
     start = rng.uniform(0.0, 360.0)
     jitter = rng.uniform(0.0, 1.0, count)
     uniform_az = rng.uniform(0.0, 360.0, count)
-    dist = rng.uniform(*cfg.distance, count)
+    dist_u = rng.uniform(0.0, 1.0, count)
     elev = rng.uniform(*cfg.elevation_deg, count)
     roll = rng.uniform(*cfg.roll_deg, count)
     fov = rng.uniform(*cfg.fov_deg, count)
@@ -44,10 +49,14 @@ def sample_cameras(cfg, width: int, height: int, count: int, bbox, rng: np.rando
         az = (start + (np.arange(count) + jitter) * 360.0 / count) % 360.0
     else:
         az = uniform_az
+    lo, hi = cfg.distance_scale if cfg.framing == "whole" else cfg.distance
     views = []
     for i in range(count):
         a, e = math.radians(_r(az[i], 9)), math.radians(_r(elev[i], 9))
-        d = _r(dist[i], 9)
+        d = lo + (hi - lo) * dist_u[i]
+        if cfg.framing == "whole":
+            d *= fit_distance(radius, _r(fov[i], 9), width, height, cfg.margin)
+        d = _r(d, 9)
         eye = target + d * np.array([math.cos(e) * math.cos(a), math.cos(e) * math.sin(a), math.sin(e)])
         w2c = look_at(eye, target, roll=math.radians(_r(roll[i], 9)))
         K = intrinsics(width, height, focal_from_fov(math.radians(_r(fov[i], 9)), width))

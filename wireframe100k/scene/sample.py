@@ -2,8 +2,8 @@
 
 Each part draws from its own stream of ``recipe.model_rng(recipe.seed, model_id, stream)``
 (``cameras``, ``lighting``, ``material``, ``ground``), so the scene depends on (recipe, model id,
-bounding box, assets present) alone, and changing one section of a recipe leaves the others' draws
-as they were.
+bounding box) alone — assets are drawn from the recipe's pinned list, whatever a cache holds — and
+changing one section of a recipe leaves the others' draws as they were.
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ from ..cameras import Camera
 from ..errors import RenderError
 from ..recipe import Recipe, model_rng, model_seed
 from .assets import AssetLibrary, load_library
+from .framing import in_frame
 from .ground import sample_ground
 from .lighting import sample_lighting
 from .materials import sample_material
@@ -37,20 +38,23 @@ def _check_bbox(bbox) -> np.ndarray:
     return b
 
 
+def view_seed(recipe_seed: int, model_id: str, view: int) -> int:
+    """Cycles' noise seed of one view, from (recipe seed, model id, view index) alone (31 bits)."""
+    return model_seed(recipe_seed, f"{model_id}/render/{int(view)}") & 0x7FFFFFFF
+
+
 def sample_scene(recipe: Recipe, model_id: str, bbox, assets: AssetLibrary | None = None) -> dict:
     """The scene of ``model_id`` (``bbox``: world (2, 3) [min, max] of its mesh).
 
-    ``assets``: the asset library to draw from (default: ``recipe.assets.cache_dir`` scanned, or
-    none); only the assets of ``recipe.assets.split`` are used. Without HDRIs the sky serves,
-    without textures the procedural ones. Raises ``RenderError`` naming assets of
-    ``recipe.assets.required`` that are missing, ``RecipeError`` for a bad ``transforms_file``.
+    ``assets``: the verified library to draw from (default: ``load_library(recipe.assets)``, the
+    recipe's pinned list, each file checked); only the assets of ``recipe.assets.split`` are used.
+    Without HDRIs the sky serves, without textures the procedural ones. Each camera also gets
+    ``in_frame`` (every bbox corner inside its image) and ``seed`` (``view_seed``). Raises
+    ``RenderError`` naming a listed asset file that is missing or altered, ``RecipeError`` for a
+    bad ``transforms_file``.
     """
     bbox = _check_bbox(bbox)
-    if assets is None:
-        lib, cache_dir = load_library(recipe.assets), recipe.assets.cache_dir
-    else:
-        assets.require(recipe.assets.required)
-        lib, cache_dir = assets, None if assets.root is None else str(assets.root)
+    lib = load_library(recipe.assets) if assets is None else assets
     pool = lib.for_split(recipe.assets.split)
     centre = bbox.mean(axis=0)
     cam_cfg, views = recipe.cameras, recipe.views
@@ -62,7 +66,11 @@ def sample_scene(recipe: Recipe, model_id: str, bbox, assets: AssetLibrary | Non
     else:
         cams = sample_cameras(cam_cfg, views.width, views.height, views.count, bbox,
                               model_rng(recipe.seed, model_id, "cameras"))
-        camera_source = {"kind": "sampled"}
+        camera_source = {"kind": "sampled", "framing": cam_cfg.framing}
+    for i, cam in enumerate(cams):
+        cam["in_frame"] = in_frame(cam, bbox)
+        cam["seed"] = view_seed(recipe.seed, model_id, i)
+    a = recipe.assets
     return {
         "schema": SCENE_SCHEMA,
         "model_id": model_id,
@@ -70,7 +78,7 @@ def sample_scene(recipe: Recipe, model_id: str, bbox, assets: AssetLibrary | Non
         "model_seed": model_seed(recipe.seed, model_id),
         "recipe_hash": recipe.hash,
         "bbox": _r(bbox.tolist()),
-        "assets": {"cache_dir": cache_dir, "split": recipe.assets.split},
+        "assets": {"library": a.library, "root": a.root, "cache_dir": a.cache_dir, "split": a.split},
         "camera_source": camera_source,
         "cameras": cams,
         "lighting": sample_lighting(recipe.lighting, pool.hdris,
