@@ -7,6 +7,7 @@ source:
   count: 3
   first_seed: 200
 cameras:
+  framing: free          # distances in metres (views may crop), as the label-quality figures were measured
   distance: [1.5, 2.5]   # the object spans 150-250 px, so one pixel is 0.4-0.7 % of its size
 views:
   count: 12

@@ -81,7 +81,7 @@ class CameraConfig(_Section):
     """
 
     framing: Literal["whole", "free"] = "whole"
-    distance_scale: tuple[float, float] = Field(default=(1.0, 1.6), description="[min, max] multiple of "
+    distance_scale: tuple[float, float] = Field(default=(1.0, 1.5), description="[min, max] multiple of "
                                                 "the fitting distance (framing: whole)")
     margin: float = Field(default=0.05, ge=0, lt=1, description="framing: whole: share of the image's "
                           "half-size kept free around the bounding sphere")
