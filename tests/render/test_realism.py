@@ -147,3 +147,21 @@ def test_exact_normals_shade_a_smooth_face_border_smooth(worker, two_face_cylind
     (exact, exact_noise), (facets, facets_noise) = steps["exact"], steps["facets"]
     assert facets > 3 * max(facets_noise, 0.005), steps  # recomputed normals: a step at the seam
     assert exact <= max(1.5 * exact_noise, 0.005) and facets > 4 * exact, steps  # exact normals: none
+
+
+def test_environment_tint_keeps_the_hdri_highlights(worker, box_ply, tmp_path):
+    """The studio HDRI's light is all in small lamps far above 1: a colour tint must not clamp them
+    (it once did, and such scenes came out 30 times too dark)."""
+    recipe = tiny_recipe(views={"count": 1, "width": 32, "height": 32},
+                         lighting={"hdri_probability": 1.0, "hdri_strength": (1.0, 1.0)},
+                         render={"samples": 4})
+    scene = sample_scene(recipe, "box", trimesh.load(box_ply).bounds)
+    a = {x.name: x for x in recipe.assets.pinned}["studio"]
+    scene["lighting"]["hdri"] = {"name": "studio", "files": dict(a.files), "sha256": dict(a.sha256)}
+    means = {}
+    for amount in (0.0, 0.3):
+        s = copy.deepcopy(scene)
+        s["lighting"]["tint"] = {"temperature_k": 6500.0, "amount": amount}
+        worker.render(box_ply, s, tmp_path / str(amount))
+        means[amount] = _linear(layout.read_rgb(tmp_path / str(amount) / "v000.rgb.png")).mean()
+    assert means[0.0] > 0.01 and 0.7 < means[0.3] / means[0.0] < 1.3, means

@@ -44,9 +44,10 @@ class _Nodes:
     def link(self, out_socket, in_socket):
         self.tree.links.new(out_socket, in_socket)
 
-    def mix_rgb(self, factor, a, b, blend: str = "MIX"):
-        """A Mix node on colours; ``factor``, ``a``, ``b`` are sockets or values."""
-        m = self.add("ShaderNodeMix", data_type="RGBA", blend_type=blend, clamp_result=True)
+    def mix_rgb(self, factor, a, b, blend: str = "MIX", clamp: bool = True):
+        """A Mix node on colours; ``factor``, ``a``, ``b`` are sockets or values. ``clamp``: the
+        result to [0, 1] (right for albedos, wrong for radiance, whose highlights it would cut)."""
+        m = self.add("ShaderNodeMix", data_type="RGBA", blend_type=blend, clamp_result=clamp)
         # The Mix node has one socket per data type under the same name: pick by identifier.
         by_id = {s.identifier: s for s in m.inputs}
         for name, v in (("Factor_Float", factor), ("A_Color", a), ("B_Color", b)):
@@ -326,7 +327,8 @@ def setup_world(lighting: dict, assets_root: Path | None) -> None:
     tint = lighting.get("tint")
     if tint and tint["amount"] > 0:
         bb = n.add("ShaderNodeBlackbody", {"Temperature": float(tint["temperature_k"])})
-        color = n.mix_rgb(float(tint["amount"]), color, bb.outputs["Color"], blend="MULTIPLY")
+        # Unclamped: the environment is radiance, and its sun and lamps are far above 1.
+        color = n.mix_rgb(float(tint["amount"]), color, bb.outputs["Color"], blend="MULTIPLY", clamp=False)
     n.link(color, bg.inputs["Color"])
     for i, light in enumerate(lighting.get("lights", [])):
         _add_light(i, light)
