@@ -18,6 +18,10 @@ render:
   samples: 16
   denoise: true
 assets:
+  # The eight HDRIs that ship with bpy (no download). For the larger Poly Haven / ambientCG
+  # libraries: tools/fetch_assets.py --pin LIST.json, then library: LIST.json and cache_dir (or
+  # $WIREFRAME100K_ASSET_CACHE) pointing at the cache (docs/render.md, Assets).
+  library: embedded
   split: train
 shards:
   models_per_shard: 20

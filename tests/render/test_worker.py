@@ -173,9 +173,11 @@ def test_crashed_child_is_replaced(box_ply, tmp_path):
 
 def test_model_timeout_kills_and_recovers(box_ply, tmp_path):
     bounds = trimesh.load(box_ply).bounds
-    # A fresh child's first view takes a second or two (Cycles' first sync): 5 s lets it pass, and
-    # 999 views of 96x96 take far longer than 5 s on any CPU, so the kill is certain.
-    recipe = tiny_recipe(views={"count": 999, "width": 96, "height": 96}, render={"model_timeout_s": 5.0})
+    # A fresh child's first view takes a second or two (Cycles' first sync; the sky, as an HDRI's
+    # importance map takes seconds more): 5 s lets it pass, and 999 views of 96x96 take far longer
+    # than 5 s on any CPU, so the kill is certain.
+    recipe = tiny_recipe(views={"count": 999, "width": 96, "height": 96}, render={"model_timeout_s": 5.0},
+                         assets={"library": "none"})
     scene = sample_scene(recipe, "box", bounds)
     with RenderWorker(recipe.render, threads=1) as w:
         with pytest.raises(RenderError, match="took over 5 s"):
