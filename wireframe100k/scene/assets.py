@@ -164,16 +164,17 @@ def sha256_file(path: Path) -> str:
     return _verified[key]
 
 
-def check_file(root: Path, rel: str, sha256: str, stage: str = "scene") -> Path:
-    """``root / rel`` if it exists with checksum ``sha256``, else ``RenderError`` naming it."""
+def check_file(root: Path, rel: str, sha256: str, stage: str = "scene",
+               remedy: str = "fetch it with tools/fetch_assets.py") -> Path:
+    """``root / rel`` if it exists with checksum ``sha256``, else ``RenderError`` naming it and
+    saying what to do (``remedy``)."""
     path = root / rel
     if not path.is_file():
-        raise RenderError("pinned asset file missing (fetch it with tools/fetch_assets.py)", path=path,
-                          stage=stage)
+        raise RenderError(f"pinned asset file missing ({remedy})", path=path, stage=stage)
     got = sha256_file(path)
     if got != sha256:
-        raise RenderError(f"pinned asset file has sha256 {got}, the list says {sha256}", path=path,
-                          stage=stage)
+        raise RenderError(f"pinned asset file has sha256 {got}, the list says {sha256} ({remedy})",
+                          path=path, stage=stage)
     return path
 
 
@@ -181,10 +182,12 @@ def load_library(cfg, cache_dir: str | None = None) -> AssetLibrary:
     """The pinned assets of ``cfg`` (a ``recipe.AssetsConfig``), all splits, every file checked
     (``RenderError`` for the first missing or altered one). ``cache_dir`` overrides the recipe's."""
     root = library_root(cfg.root, cache_dir or cfg.cache_dir)
+    remedy = ("the list pins the files of bpy 5.0.1: install that version, or set assets.library: none"
+              if cfg.root == "bpy_datafiles" else "fetch it with tools/fetch_assets.py")
     assets = []
     for a in cfg.pinned:
         for role, rel in a.files.items():
-            check_file(root, rel, a.sha256[role])
+            check_file(root, rel, a.sha256[role], remedy=remedy)
         assets.append(Asset(a.name, a.kind, dict(a.files), a.split, dict(a.sha256)))
     return AssetLibrary(root, tuple(a for a in assets if a.kind == "hdri"),
                         tuple(a for a in assets if a.kind == "texture"))
