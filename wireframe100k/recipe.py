@@ -64,6 +64,15 @@ class CadConfig(_Section):
                                    description="dihedral angle above which an edge is a crease")
     sharp_source: Literal["auto", "geometry", "abc"] = Field(
         default="auto", description="auto: ABC's flags when its features file is beside the STEP")
+    timeout_s: float = Field(default=300.0, ge=0, description="the CAD stage of a model (read, heal, "
+                             "curves, mesh; in a child process) taking longer is killed and fails; 0: no limit")
+    unmeshed_faces: Literal["fail", "flag"] = Field(
+        default="fail", description="a B-rep face that still fails to triangulate after healing fails the "
+        "model, or (flag) the model is kept with the count in curves.json's source and the shard record")
+    max_curves: int = Field(default=65535, ge=1, le=65535, description="a model with more curves fails in "
+                            "the CAD stage (mask curve ids are uint16)")
+    max_triangles: int = Field(default=5_000_000, ge=1, description="a model whose mesh has more triangles "
+                               "fails in the CAD stage, before any render")
 
 
 class ViewsConfig(_Section):
@@ -95,8 +104,9 @@ class RenderConfig(_Section):
     max_bounces: int = Field(default=4, ge=0)
     filter_width_px: float = Field(default=1.5, ge=0.01, le=10, description="Cycles pixel filter width "
                                    "(anti-aliasing of RGB; depth and index are sampled at pixel centres)")
-    model_timeout_s: float = Field(default=0.0, ge=0, description="a model rendering longer is killed "
-                                   "and fails; 0: no limit")
+    model_timeout_s: float | None = Field(default=None, ge=0, description="a model rendering longer is "
+                                          "killed and fails; unset: Recipe.render_timeout_s (scaled by views, "
+                                          "pixels and samples); 0: no limit")
     threads: int = Field(default=0, ge=0, description="0: let the executor decide")
     models_per_worker: int = Field(default=50, ge=1, description="worker replaced after this many")
     worker_memory_mb: int = Field(default=6000, ge=256, description="worker replaced above this RSS")
@@ -192,6 +202,14 @@ class ShardConfig(_Section):
     models_per_shard: int = Field(default=8, ge=1)
 
 
+# Where inputs live, not what the data is: left out of the recipe hash, so moving the ABC folder or
+# the asset cache does not invalidate a split (``build --source-path / --ids-file / --assets-cache``).
+# The model listing these paths give is tracked by the build plan (split/plan.py) instead.
+LOCATION_FIELDS = (("source", "path"), ("source", "ids_file"), ("assets", "cache_dir"))
+RENDER_TIMEOUT_BASE_S = 300.0
+RENDER_TIMEOUT_S_PER_VIEW = 50.0
+
+
 class Recipe(_Section):
     name: str
     seed: int = 0
@@ -208,12 +226,27 @@ class Recipe(_Section):
     shards: ShardConfig = ShardConfig()
 
     def canonical_json(self) -> str:
-        return json.dumps(self.model_dump(mode="json"), sort_keys=True, separators=(",", ":"))
+        """The content settings (defaults filled in, ``LOCATION_FIELDS`` left out) as canonical JSON."""
+        data = self.model_dump(mode="json")
+        for section, key in LOCATION_FIELDS:
+            data[section].pop(key, None)
+        return json.dumps(data, sort_keys=True, separators=(",", ":"))
 
     @property
     def hash(self) -> str:
-        """sha256 of the canonical JSON of the validated recipe (defaults filled in)."""
+        """sha256 of ``canonical_json``: what the data is, not where its inputs live."""
         return hashlib.sha256(self.canonical_json().encode()).hexdigest()
+
+    @property
+    def render_timeout_s(self) -> float:
+        """The render time limit of one model in seconds (0: none): ``render.model_timeout_s`` when
+        set, else ``RENDER_TIMEOUT_BASE_S`` plus ``RENDER_TIMEOUT_S_PER_VIEW`` for each view of
+        512x512 pixels at 16 samples (scaled linearly by pixels and samples); about 4x a CPU's
+        measured time (12.5 s a view, README), so only a hang or a runaway render hits it."""
+        if self.render.model_timeout_s is not None:
+            return float(self.render.model_timeout_s)
+        work = (self.views.width * self.views.height / 512**2) * max(1.0, self.render.samples / 16)
+        return RENDER_TIMEOUT_BASE_S + RENDER_TIMEOUT_S_PER_VIEW * self.views.count * work
 
     def with_overrides(self, **sections) -> Recipe:
         """A copy with some fields of some sections replaced: ``with_overrides(views={"count": 4})``."""

@@ -20,7 +20,7 @@ pytestmark = pytest.mark.slow
 
 def test_smoke_build_has_every_model_and_verifies(smoke_split, smoke_manifest):
     m = smoke_manifest
-    assert m["schema"] == "wireframe100k.manifest/1" and m["complete"]
+    assert m["schema"] == "wireframe100k.manifest/2" and m["complete"]
     assert m["shards_planned"] == 2 and len(m["shards"]) == 2
     assert m["totals"]["models"] == 4 and m["totals"]["failed"] == 0 and m["totals"]["views"] == 16
     assert m["recipe"] == SMOKE.read_text()
@@ -80,12 +80,13 @@ def test_sigkill_part_way_then_resume(tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "wireframe100k", "build", str(SMOKE), "--out",
                              str(split), "--threads", "2", "--no-progress"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
-    # Kill the whole build (driver, pool, Blender) once shard 0 is done, while shard 1 renders.
+    # Kill the whole build (driver, pool, CAD and Blender children) once shard 0 is done and
+    # shard 1 is in flight: its lease exists from before its first model until after its record.
     deadline = time.time() + 300
-    while not (split / "_shards" / "shard-000000.json").exists():
+    records = split / "_shards"
+    while not ((records / "shard-000000.json").exists() and (records / "shard-000001.lease").exists()):
         assert proc.poll() is None and time.time() < deadline, "build ended before it could be killed"
-        time.sleep(0.1)
-    time.sleep(0.3)  # into shard 1, which takes seconds (a fresh Blender child, two models)
+        time.sleep(0.05)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
     assert not (split / "_shards" / "shard-000001.json").exists()
@@ -94,7 +95,7 @@ def test_sigkill_part_way_then_resume(tmp_path):
     m = json.loads((split / "manifest.json").read_text())
     ids = [i for s in m["shards"] for i in s["model_ids"]]
     assert sorted(ids) == ["proc-000100", "proc-000101", "proc-000102", "proc-000103"]
-    assert not [p for p in split.rglob("*") if ".tmp-" in p.name]
+    assert not [p for p in split.rglob("*") if ".tmp-" in p.name or p.suffix == ".lease"]
     assert "OK" in cli("verify", split).stdout.splitlines()[0]
 
 

@@ -34,7 +34,9 @@ from ..curves import CurveSchemaError, CurvesDocument
 from ..errors import DataError
 
 MANIFEST_FILE = "manifest.json"
-MANIFEST_SCHEMA = "wireframe100k.manifest/1"
+MANIFEST_SCHEMA = "wireframe100k.manifest/2"
+# /1 (per-model figures in each shard entry) and /2 (none) list shards the same way: both are read.
+MANIFEST_SCHEMAS = ("wireframe100k.manifest/1", MANIFEST_SCHEMA)
 
 
 @dataclass
@@ -223,9 +225,9 @@ def read_manifest(split) -> dict:
         raise DataError("missing", path=path) from None
     except json.JSONDecodeError as e:
         raise DataError(f"not valid JSON ({e})", path=path) from None
-    if not isinstance(manifest, dict) or manifest.get("schema") != MANIFEST_SCHEMA:
+    if not isinstance(manifest, dict) or manifest.get("schema") not in MANIFEST_SCHEMAS:
         got = manifest.get("schema") if isinstance(manifest, dict) else type(manifest).__name__
-        raise DataError(f"field 'schema' must be {MANIFEST_SCHEMA!r}, got {got!r}", path=path)
+        raise DataError(f"field 'schema' must be one of {', '.join(MANIFEST_SCHEMAS)}, got {got!r}", path=path)
     shards = manifest.get("shards")
     if not isinstance(shards, list) or not all(
             isinstance(s, dict) and isinstance(s.get("name"), str)

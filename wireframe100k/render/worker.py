@@ -17,7 +17,6 @@ import logging
 import multiprocessing as mp
 import os
 import shutil
-import signal
 import sys
 import tempfile
 import time
@@ -25,6 +24,7 @@ import traceback
 from pathlib import Path
 
 from ..errors import RenderError, WireframeError
+from ..proc import describe_exit, die_with_parent, exit_kind
 
 log = logging.getLogger(__name__)
 
@@ -60,6 +60,7 @@ def _drop_blender_script_paths() -> None:
 
 def _serve(conn, device: str, threads: int, log_path: str) -> None:
     """Child main loop: ("render", kwargs) -> ("ok", timings) | ("error", WireframeError)."""
+    die_with_parent()  # a killed shard process must not leave Blender rendering behind it
     _drop_blender_script_paths()
     fd = os.open(log_path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)  # this child's log only
     os.dup2(fd, 1)
@@ -196,16 +197,10 @@ class RenderWorker:
     def _died(self, doing: str) -> RenderError:
         self._proc.join(5)
         code = self._proc.exitcode
-        how = f"exit code {code}"
-        if code is not None and code < 0:
-            try:
-                how = f"killed by {signal.Signals(-code).name}"
-            except ValueError:
-                how = f"killed by signal {-code}"
         tail = self._log_tail()
         pid = self._kill()
-        return RenderError(f"the render worker (pid {pid}) died ({how}) while {doing}"
-                           + (f"; last lines of its log:\n{tail}" if tail else ""))
+        return RenderError(f"the render worker (pid {pid}) died ({describe_exit(code)}) while {doing}"
+                           + (f"; last lines of its log:\n{tail}" if tail else ""), kind=exit_kind(code))
 
     def _receive(self, timeout: float | None, doing: str):
         conn = self._conn
@@ -222,7 +217,7 @@ class RenderWorker:
             if deadline is not None and time.monotonic() >= deadline:
                 pid = self._kill()
                 raise RenderError(f"the render worker (pid {pid}) took over {timeout:g} s while "
-                                  f"{doing} and was killed (render.model_timeout_s)")
+                                  f"{doing} and was killed (render.model_timeout_s)", kind="timeout")
 
     def render(self, mesh_path, scene: dict, out_dir, assets_dir=None) -> dict:
         """Render every view of ``scene`` (``wireframe100k.scene.sample_scene``) of the mesh file

@@ -2,13 +2,20 @@
 
 State of a split folder, and how a build moves it on (each step atomic):
 
-- a shard is *done* when ``_shards/shard-NNNNNN.json`` exists for this recipe hash and the tar it
-  names has the recorded size; anything else (no record, a temp file, a record of another recipe)
-  is *todo*;
-- a build sweeps temporary files, runs the todo shards (or exactly ``--shards`` / ``--models``),
-  and after every finished shard rewrites ``manifest.json`` and ``failures.jsonl`` from the records.
+- ``_plan.json`` (``plan.BuildPlan``) names every shard's model ids and hashes the listing; a
+  build whose source now lists other models says what changed and refuses, or with ``replan``
+  rebuilds exactly the shards that changed (``plan.replan``);
+- a shard is *done* when ``_shards/shard-NNNNNN.json`` exists for this recipe hash and the plan's
+  model ids, and the tar it names has the recorded size; *busy* while another build holds its live
+  lease (``lease``); anything else is *todo*;
+- a build sweeps the temporary files of shards without a live lease, runs the todo shards (or
+  exactly ``--shards`` / ``--models``; ``retry_failed`` adds the done shards that hold transient
+  failures), and rewrites ``manifest.json`` and ``failures.jsonl`` at most every
+  ``MANIFEST_EVERY_SHARDS`` shards or ``MANIFEST_EVERY_S`` seconds, and at the end.
 
-So a build killed at any moment is resumed by running it again.
+So a build killed at any moment is resumed by running it again. The manifest holds no per-model
+figures (those are in the records and the ``.qa.json`` files beside them), so it stays a few
+hundred bytes a shard and writing it costs the driver little at 5,000 shards.
 """
 
 from __future__ import annotations
@@ -18,14 +25,16 @@ import json
 import logging
 import platform
 import time
+import uuid
 from dataclasses import dataclass, field
 
 import fsspec
 from tqdm import tqdm
 
-from ..errors import BuildError
-from ..layout import encode_json
+from ..errors import TRANSIENT_KINDS, BuildError
 from ..recipe import Recipe
+from .lease import lease_is_live, read_lease
+from .plan import PLAN_FILE, BuildPlan, PlanChange, check_model_ids, read_plan, replan, write_plan
 from .shard_job import RECORDS_DIR, ShardJob, read_record, record_is_valid
 from .shards import TMP_MARK, shard_name, write_atomic
 
@@ -33,26 +42,9 @@ log = logging.getLogger(__name__)
 
 MANIFEST = "manifest.json"
 FAILURES = "failures.jsonl"
-MANIFEST_SCHEMA = "wireframe100k.manifest/1"
-
-
-@dataclass
-class BuildPlan:
-    recipe: Recipe
-    shards: list[tuple]  # shard index -> tuple of cad.ModelSpec
-
-    @classmethod
-    def make(cls, recipe: Recipe) -> BuildPlan:
-        from ..cad import list_models
-
-        specs = list_models(recipe.source)
-        if not specs:
-            raise BuildError(f"the recipe's source ({recipe.source.kind}) lists no models")
-        n = recipe.shards.models_per_shard
-        return cls(recipe, [tuple(specs[i:i + n]) for i in range(0, len(specs), n)])
-
-    def shard_of(self) -> dict[str, int]:
-        return {s.model_id: i for i, specs in enumerate(self.shards) for s in specs}
+MANIFEST_SCHEMA = "wireframe100k.manifest/2"
+MANIFEST_EVERY_SHARDS = 100
+MANIFEST_EVERY_S = 60.0
 
 
 @dataclass
@@ -61,6 +53,8 @@ class BuildSummary:
     shards_built: list[int] = field(default_factory=list)
     shards_skipped: list[int] = field(default_factory=list)
     shards_lost: list[int] = field(default_factory=list)
+    shards_busy: list[int] = field(default_factory=list)  # held by another build's live lease
+    plan_change: PlanChange | None = None
     models_ok: int = 0
     models_failed: int = 0
     views: int = 0
@@ -83,91 +77,205 @@ def _read_json(fs, path):
         return json.loads(f.read())
 
 
-def _sweep_temporaries(fs, root: str) -> list[str]:
-    """Remove what a killed build left half-written (``*.tmp-*`` files)."""
-    swept = []
+def _shard_of_temporary(name: str) -> int | None:
+    """The shard index a temporary belongs to (``shard-000003.tar.tmp-..``,
+    ``shard-000003.json.tmp-..``, ``shard-000003.qa.json.tmp-..``), None for the split's own files."""
+    if name.startswith("shard-") and name[6:12].isdigit():
+        return int(name[6:12])
+    return None
+
+
+def sweep_temporaries(fs, root: str, now: float | None = None) -> list[str]:
+    """Remove what killed builds left half-written (``*.tmp-*``), except the files of shards whose
+    lease is live; a temporary of the split's own files (manifest, plan) only once it is older than
+    the lease TTL, as a live driver may be writing it."""
+    from .lease import TTL_S
+
+    now = time.time() if now is None else now
+    swept, live = [], {}
     for d in (root, f"{root}/{RECORDS_DIR}"):
         if not fs.exists(d):
             continue
-        for p in fs.ls(d, detail=False):
-            if TMP_MARK in p.rsplit("/", 1)[-1]:
-                fs.rm(p)
-                swept.append(p)
+        for info in fs.ls(d, detail=True):
+            name = info["name"].rsplit("/", 1)[-1]
+            if TMP_MARK not in name:
+                continue
+            index = _shard_of_temporary(name)
+            if index is not None:
+                if index not in live:
+                    live[index] = lease_is_live(read_lease(fs, root, index), now)
+                if live[index]:
+                    continue
+            else:
+                try:
+                    age = now - fs.modified(info["name"]).timestamp()
+                except (NotImplementedError, AttributeError):  # a store that keeps no times
+                    age = TTL_S
+                if age < TTL_S:
+                    continue
+            fs.rm(info["name"])
+            swept.append(info["name"])
     return swept
 
 
-def load_records(fs, root: str, plan: BuildPlan) -> dict[int, dict]:
-    """The records of the shards that are done for this recipe, by shard index."""
-    out = {}
+def record_is_done(fs, root: str, plan: BuildPlan, index: int, rec: dict | None) -> bool:
+    """The record is for this recipe and the plan's model ids, and its tar has its size."""
+    return (rec is not None and rec.get("recipe_hash") == plan.recipe.hash
+            and rec.get("planned_ids") == plan.shard_ids(index) and record_is_valid(fs, root, rec))
+
+
+def load_records(fs, root: str, plan: BuildPlan) -> tuple[dict[int, dict], dict[int, dict]]:
+    """(records of the shards done for this plan, records of this recipe that the plan has since
+    changed, whose tar can still give the models it keeps), by shard index."""
+    done, stale = {}, {}
     for i in range(len(plan.shards)):
         rec = read_record(fs, root, i)
-        if rec is not None and rec["recipe_hash"] == plan.recipe.hash and record_is_valid(fs, root, rec):
-            out[i] = rec
-    return out
+        if record_is_done(fs, root, plan, i, rec):
+            done[i] = rec
+        elif rec is not None and rec.get("recipe_hash") == plan.recipe.hash and record_is_valid(fs, root, rec):
+            stale[i] = rec
+    return done, stale
 
 
-def write_manifest(fs, root: str, plan: BuildPlan, recipe_text: str, records: dict[int, dict]) -> dict:
-    """Rewrite ``manifest.json`` and ``failures.jsonl`` from the shard records (atomically)."""
-    shards, failures, stage_totals = [], [], {}
-    models = views = 0
-    for i in sorted(records):
-        rec = records[i]
-        entry = dict(rec["shard"])
-        entry["stage_seconds"] = {}
+def shard_entry(rec: dict) -> dict:
+    """A shard's line in the manifest: what a reader needs to find and check it, nothing per view."""
+    return {**rec["shard"], "failed": [f["model_id"] for f in rec["failures"]]}
+
+
+class Manifest:
+    """``manifest.json`` and ``failures.jsonl`` of one build, kept from the shard records.
+
+    ``add`` costs O(models of the shard); ``flush`` writes both files (atomically) when
+    ``MANIFEST_EVERY_SHARDS`` shards were added or ``MANIFEST_EVERY_S`` seconds passed since the
+    last write, or when forced.
+    """
+
+    def __init__(self, fs, root: str, plan: BuildPlan, recipe_text: str):
+        self.fs, self.root, self.plan = fs, root, plan
+        self.head = {"schema": MANIFEST_SCHEMA, "recipe": recipe_text,
+                     "recipe_parsed": plan.recipe.model_dump(mode="json"), "recipe_hash": plan.recipe.hash,
+                     "listing_hash": plan.listing, "versions": _versions(), "shards_planned": len(plan.shards)}
+        self.entries: dict[int, dict] = {}
+        self.failures: dict[int, list[dict]] = {}
+        self.figures: dict[int, tuple[int, int, dict]] = {}  # index -> (models, views, stage seconds)
+        self.unwritten = 0
+        self.written_at = 0.0
+        self.writes = 0
+
+    def add(self, index: int, rec: dict) -> None:
+        self.entries[index] = shard_entry(rec)
+        self.failures[index] = [{**f, "shard": index} for f in rec["failures"]]
+        stages: dict[str, float] = {}
+        views = 0
         for m in rec["models"].values():
             views += m["views"]
             for stage, s in m["stage_seconds"].items():
-                entry["stage_seconds"][stage] = entry["stage_seconds"].get(stage, 0.0) + s
+                stages[stage] = stages.get(stage, 0.0) + s
+        self.figures[index] = (len(rec["shard"]["model_ids"]), views, stages)
+        self.unwritten += 1
+
+    def to_dict(self) -> dict:
+        stage_totals: dict[str, float] = {}
+        models = views = 0
+        for n, v, stages in self.figures.values():
+            models += n
+            views += v
+            for stage, s in stages.items():
                 stage_totals[stage] = stage_totals.get(stage, 0.0) + s
-        entry["models"] = rec["models"]
-        entry["failed"] = [f["model_id"] for f in rec["failures"]]
-        entry["wall_seconds"] = rec["wall_seconds"]
-        shards.append(entry)
-        models += len(rec["shard"]["model_ids"])
-        failures += [{**f, "shard": i} for f in rec["failures"]]
-    manifest = {
-        "schema": MANIFEST_SCHEMA,
-        "recipe": recipe_text,
-        "recipe_parsed": plan.recipe.model_dump(mode="json"),
-        "recipe_hash": plan.recipe.hash,
-        "versions": _versions(),
-        "shards_planned": len(plan.shards),
-        "shards": shards,
-        "totals": {"shards": len(shards), "models": models, "failed": len(failures), "views": views,
-                   "stage_seconds": stage_totals},
-        "complete": len(shards) == len(plan.shards),
-    }
-    write_atomic(fs, f"{root}/{MANIFEST}", encode_json(manifest))
-    write_atomic(fs, f"{root}/{FAILURES}", "".join(json.dumps(f) + "\n" for f in failures).encode())
-    return manifest
+        failed = sum(len(f) for f in self.failures.values())
+        return {**self.head, "shards": [self.entries[i] for i in sorted(self.entries)],
+                "totals": {"shards": len(self.entries), "models": models, "failed": failed, "views": views,
+                           "stage_seconds": stage_totals},
+                "complete": len(self.entries) == len(self.plan.shards)}
+
+    def flush(self, force: bool = False) -> bool:
+        now = time.monotonic()
+        if not force and self.unwritten < MANIFEST_EVERY_SHARDS and now - self.written_at < MANIFEST_EVERY_S:
+            return False
+        write_atomic(self.fs, f"{self.root}/{MANIFEST}", json.dumps(self.to_dict(), separators=(",", ":")).encode())
+        lines = [json.dumps(f) + "\n" for i in sorted(self.failures) for f in self.failures[i]]
+        write_atomic(self.fs, f"{self.root}/{FAILURES}", "".join(lines).encode())
+        self.unwritten, self.written_at = 0, now
+        self.writes += 1
+        return True
 
 
 def _check_recipe(fs, root: str, recipe: Recipe, overwrite: bool) -> None:
     path = f"{root}/{MANIFEST}"
-    if not fs.exists(path):
-        return
-    old = _read_json(fs, path)
-    if old.get("recipe_hash") == recipe.hash:
+    old = _read_json(fs, path) if fs.exists(path) else None
+    if old is None and fs.exists(f"{root}/{PLAN_FILE}"):  # a driver that died before its first manifest
+        old = _read_json(fs, f"{root}/{PLAN_FILE}")
+    if old is None or old.get("recipe_hash") == recipe.hash:
         return
     if not overwrite:
+        if old.get("schema") == "wireframe100k.manifest/1":
+            raise BuildError(f"{path} was written by an older builder (manifest/1, whose recipe hash "
+                             "included data paths and whose shards are known by position); pass "
+                             "--overwrite to rebuild it (its shards stay readable by the loader as they are)")
         raise BuildError(f"{path} was built from another recipe (hash {old.get('recipe_hash', '?')[:12]}, "
                          f"now {recipe.hash[:12]}); pass --overwrite to rebuild it from this recipe")
     log.warning("--overwrite: removing the split built from recipe %s", old.get("recipe_hash", "?")[:12])
     for p in fs.ls(root, detail=False):
         name = p.rsplit("/", 1)[-1]
-        if name.startswith("shard-") or name in (MANIFEST, FAILURES, RECORDS_DIR):
+        if name.startswith("shard-") or name in (MANIFEST, FAILURES, RECORDS_DIR, PLAN_FILE):
             fs.rm(p, recursive=True)
 
 
+def make_plan(fs, root: str, recipe: Recipe, allow_replan: bool = False) -> tuple[BuildPlan, PlanChange | None]:
+    """The plan of this build: the stored one when the listing is unchanged, a fresh cut when there
+    is none, else (``allow_replan``) the stored one brought up to the listing; written to the split.
+    A changed listing without ``allow_replan`` is a ``BuildError`` saying what changed."""
+    from ..cad import list_models
+
+    specs = list_models(recipe.source)
+    if not specs:
+        raise BuildError(f"the recipe's source ({recipe.source.kind}) lists no models")
+    check_model_ids([s.model_id for s in specs], where=recipe.source.path or recipe.source.kind)
+    stored = read_plan(fs, root)
+    if stored is None or stored.get("recipe_hash") != recipe.hash:
+        plan = BuildPlan.cut(recipe, specs)
+        write_plan(fs, root, plan)
+        return plan, None
+    plan, change = replan(recipe, stored, specs)
+    if plan.listing == stored["listing_hash"]:
+        return plan, None
+    if not (change.added or change.removed):  # the same ids in another order: nothing moves
+        write_plan(fs, root, plan)
+        return plan, None
+    if not allow_replan:
+        raise BuildError(f"the source lists other models than this split's plan: {change.describe()}. "
+                         "Pass --replan to rebuild exactly those shards (added models go to new "
+                         "shards), or --overwrite with a new --out to start over", path=f"{root}/{PLAN_FILE}")
+    log.warning("the source's listing changed: %s", change.describe())
+    write_plan(fs, root, plan)
+    return plan, change
+
+
+def _transient_failures(rec: dict) -> frozenset[str]:
+    return frozenset(f["model_id"] for f in rec["failures"] if f.get("kind", "error") in TRANSIENT_KINDS)
+
+
 def select_jobs(plan: BuildPlan, records: dict[int, dict], out_url: str, threads: int,
-                shards: list[int] | None = None, models: list[str] | None = None) -> tuple[list, list]:
-    """(jobs to run, indices skipped as done)."""
+                shards: list[int] | None = None, models: list[str] | None = None,
+                stale: dict[int, dict] | None = None, busy: set[int] = frozenset(),
+                retry_failed: bool = False, build_id: str = "") -> tuple[list, list]:
+    """(jobs to run, indices skipped as done).
+
+    A todo shard with a ``stale`` record (the plan changed its model ids) rebuilds only the
+    models new to it and copies the others from its tar; ``retry_failed`` also reruns, in the
+    done shards, exactly the models whose failure was transient. Shards in ``busy`` are left alone.
+    """
     n = len(plan.shards)
+    stale = stale or {}
+
+    def job(i, only=None):
+        return ShardJob(plan.recipe, i, plan.shards[i], out_url, threads, only, build_id)
+
     if shards is not None:
         bad = [i for i in shards if not 0 <= i < n]
         if bad:
             raise BuildError(f"--shards {bad}: this split has shards 0..{n - 1}")
-        return [ShardJob(plan.recipe, i, plan.shards[i], out_url, threads) for i in sorted(set(shards))], []
+        return [job(i) for i in sorted(set(shards)) if i not in busy], []
     if models is not None:
         where = plan.shard_of()
         unknown = [m for m in models if m not in where]
@@ -176,33 +284,48 @@ def select_jobs(plan: BuildPlan, records: dict[int, dict], out_url: str, threads
         by_shard: dict[int, set] = {}
         for m in models:
             by_shard.setdefault(where[m], set()).add(m)
-        return [ShardJob(plan.recipe, i, plan.shards[i], out_url, threads, frozenset(ms))
-                for i, ms in sorted(by_shard.items())], []
+        return [job(i, frozenset(ms)) for i, ms in sorted(by_shard.items()) if i not in busy], []
     jobs, skipped = [], []
-    for i, specs in enumerate(plan.shards):
+    for i in range(n):
+        if i in busy:
+            continue
         if i in records:
-            skipped.append(i)
+            retry = _transient_failures(records[i]) if retry_failed else frozenset()
+            if retry:
+                jobs.append(job(i, retry))
+            else:
+                skipped.append(i)
+        elif i in stale:
+            jobs.append(job(i, frozenset(plan.shard_ids(i)) - set(stale[i]["planned_ids"])))
         else:
-            jobs.append(ShardJob(plan.recipe, i, specs, out_url, threads))
+            jobs.append(job(i))
     return jobs, skipped
 
 
 def build_split(recipe: Recipe, recipe_text: str, out_url: str, executor, threads: int,
                 shards: list[int] | None = None, models: list[str] | None = None,
-                overwrite: bool = False, show_progress: bool = True) -> BuildSummary:
+                overwrite: bool = False, show_progress: bool = True, replan: bool = False,
+                retry_failed: bool = False) -> BuildSummary:
     """Build (or resume, or partly rebuild) the split of ``recipe`` into ``out_url``."""
     t0 = time.time()
     fs, root = fsspec.core.url_to_fs(out_url)
     root = root.rstrip("/")
     fs.makedirs(f"{root}/{RECORDS_DIR}", exist_ok=True)
     _check_recipe(fs, root, recipe, overwrite)
-    for p in _sweep_temporaries(fs, root):
+    for p in sweep_temporaries(fs, root):
         log.info("removed a temporary file left by an earlier build: %s", p)
-    plan = BuildPlan.make(recipe)
-    records = load_records(fs, root, plan)
-    jobs, skipped = select_jobs(plan, records, out_url, threads, shards, models)
-    summary = BuildSummary(out=out_url, shards_skipped=skipped)
-    write_manifest(fs, root, plan, recipe_text, records)
+    plan, change = make_plan(fs, root, recipe, allow_replan=replan)
+    records, stale = load_records(fs, root, plan)
+    busy = {i for i in range(len(plan.shards)) if i not in records and lease_is_live(read_lease(fs, root, i))}
+    for i in sorted(busy):
+        log.warning("%s is being built by another build (live lease); left to it", shard_name(i))
+    jobs, skipped = select_jobs(plan, records, out_url, threads, shards, models, stale, busy, retry_failed,
+                                build_id=uuid.uuid4().hex)
+    summary = BuildSummary(out=out_url, shards_skipped=skipped, shards_busy=sorted(busy), plan_change=change)
+    manifest = Manifest(fs, root, plan, recipe_text)
+    for i, rec in records.items():
+        manifest.add(i, rec)
+    manifest.flush(force=True)
     total = sum(len(j.specs) if j.only_models is None else len(j.only_models) for j in jobs)
     bar = tqdm(total=total, unit="model", disable=not show_progress, dynamic_ncols=True,
                desc=f"{recipe.name}: {len(jobs)} shard(s) to build, {len(skipped)} done")
@@ -223,9 +346,11 @@ def build_split(recipe: Recipe, recipe_text: str, out_url: str, executor, thread
                           type(outcome).__name__, outcome)
                 continue
             summary.shards_built.append(job.index)
-            records[job.index] = outcome
-            write_manifest(fs, root, plan, recipe_text, records)
+            manifest.add(job.index, outcome)
+            manifest.flush()
     finally:
         bar.close()
+        manifest.flush(force=True)
     summary.seconds = time.time() - t0
     return summary
+

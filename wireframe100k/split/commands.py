@@ -37,6 +37,16 @@ def register(sub) -> None:
     p.add_argument("--shards", type=_csv_ints, help="rebuild exactly these shards, e.g. 3,7")
     p.add_argument("--models", type=_csv, help="rebuild exactly these models, e.g. proc-000001")
     p.add_argument("--overwrite", action="store_true", help="rebuild a folder made from another recipe")
+    p.add_argument("--replan", action="store_true",
+                   help="the source lists other models than the split's plan: rebuild exactly the shards "
+                        "that lost models, put added models in new shards (without it the build refuses)")
+    p.add_argument("--retry-failed", action="store_true",
+                   help="also rebuild, in finished shards, the models whose failure may be transient "
+                        "(crashed, died, timeout)")
+    p.add_argument("--source-path", help="where the models are now (the recipe's source.path; not part of "
+                                         "the recipe hash, so a moved ABC folder resumes)")
+    p.add_argument("--ids-file", help="the recipe's source.ids_file, from here")
+    p.add_argument("--assets-cache", help="the recipe's assets.cache_dir, from here")
     p.add_argument("--ray-address", help="join this Ray cluster ('auto' for the running one)")
     p.add_argument("--gpus", type=float, default=0.0, help="GPUs per shard task (ray, slurm)")
     p.add_argument("--retries", type=int, default=2, help="retries of a shard whose worker died")
@@ -87,8 +97,17 @@ def cmd_build(args) -> int:
 
     recipe = load_recipe(args.recipe)
     recipe_text = Path(args.recipe).read_text()
-    if args.shards and args.models:
-        raise BuildError("give --shards or --models, not both")
+    over: dict = {}
+    if args.source_path:
+        over["source"] = {"path": args.source_path}
+    if args.ids_file:
+        over.setdefault("source", {})["ids_file"] = args.ids_file
+    if args.assets_cache:
+        over["assets"] = {"cache_dir": args.assets_cache}
+    if over:  # locations only (recipe.LOCATION_FIELDS): the recipe hash stays the same
+        recipe = recipe.with_overrides(**over)
+    if sum(map(bool, (args.shards, args.models, args.retry_failed))) > 1:
+        raise BuildError("give one of --shards, --models and --retry-failed")
     workers = max(1, args.workers)
     threads = threads_per_worker(workers, args.threads or recipe.render.threads)
     if args.executor == "local":
@@ -107,10 +126,15 @@ def cmd_build(args) -> int:
                                  retries=args.retries, cluster=args.slurm_cluster)
     summary = build_split(recipe, recipe_text, args.out, executor, threads, shards=args.shards,
                           models=args.models, overwrite=args.overwrite,
-                          show_progress=not args.no_progress)
+                          show_progress=not args.no_progress, replan=args.replan,
+                          retry_failed=args.retry_failed)
+    if summary.plan_change is not None:
+        print(f"plan changed: {summary.plan_change.describe()}")
     print(f"{recipe.name}: built {len(summary.shards_built)} shard(s), skipped "
           f"{len(summary.shards_skipped)} done; {summary.models_ok} model(s) ok, "
           f"{summary.models_failed} failed, {summary.views} views in {summary.seconds:.1f} s -> {args.out}")
+    if summary.shards_busy:
+        print(f"shards left to another build that holds their lease: {summary.shards_busy}", file=sys.stderr)
     if summary.shards_lost:
         print(f"shards not built (their workers died): {summary.shards_lost}; run the build again",
               file=sys.stderr)

@@ -26,14 +26,23 @@ STAGES = ("source", "curves", "scene", "render", "masks", "qa", "pack")
 
 @dataclass
 class ModelFailure:
+    """``kind``: "error" (the input's fault), or a transient "crashed" / "died" / "timeout" (a
+    child process lost; ``errors.TRANSIENT_KINDS``). ``first_try``: how the first of two tries
+    ended, when the model was retried."""
+
     model_id: str
     stage: str
     error_type: str
     message: str
+    kind: str = "error"
+    first_try: str | None = None
 
     def to_dict(self) -> dict:
-        return {"model_id": self.model_id, "stage": self.stage, "error_type": self.error_type,
-                "message": self.message}
+        out = {"model_id": self.model_id, "stage": self.stage, "error_type": self.error_type,
+               "kind": self.kind, "message": self.message}
+        if self.first_try is not None:
+            out["first_try"] = self.first_try
+        return out
 
 
 @dataclass
@@ -44,10 +53,19 @@ class ModelResult:
     views: int = 0
     qa: dict = field(default_factory=dict)
     failure: ModelFailure | None = None
+    attempts: int = 1
+    flags: dict = field(default_factory=dict)  # e.g. {"unmeshed_faces": 2} (cad.unmeshed_faces: flag)
 
     @property
     def ok(self) -> bool:
         return self.failure is None
+
+    def summary(self) -> dict:
+        """The model's entry in its shard record: stage seconds, views, and what is unusual."""
+        out = {"stage_seconds": self.stage_seconds, "views": self.views}
+        if self.attempts > 1:
+            out["attempts"] = self.attempts
+        return {**out, **self.flags}
 
 
 class _StageError(Exception):
@@ -66,8 +84,9 @@ def _stage(name: str, times: dict):
         times[name] = times.get(name, 0.0) + time.perf_counter() - t0
 
 
-def build_model(spec, recipe: Recipe, model_dir: Path, worker) -> ModelResult:
-    """Build one model (``spec``: a ``cad.ModelSpec``) into ``model_dir`` with a ``RenderWorker``.
+def build_model(spec, recipe: Recipe, model_dir: Path, worker, cad_worker=None) -> ModelResult:
+    """Build one model (``spec``: a ``cad.ModelSpec``) into ``model_dir`` with a ``RenderWorker``,
+    and its CAD stage in ``cad_worker`` (a ``cad.worker.CadWorker``; None: in this process).
 
     ``model_dir`` is created empty; on failure it is removed and the failure returned.
     """
@@ -84,7 +103,12 @@ def build_model(spec, recipe: Recipe, model_dir: Path, worker) -> ModelResult:
     result = ModelResult(model_id=spec.model_id, model_dir=model_dir, stage_seconds=times)
     try:
         with _stage("source", times):
-            cad = load_model(spec, recipe.cad, workdir=model_dir.parent)
+            if cad_worker is None:
+                cad = load_model(spec, recipe.cad, workdir=model_dir.parent)
+            else:
+                cad = cad_worker.load(spec, recipe.cad, workdir=model_dir.parent)
+            if cad.curves.source.get("unmeshed_faces"):
+                result.flags["unmeshed_faces"] = cad.curves.source["unmeshed_faces"]
         with _stage("curves", times):
             cad.curves.save(model_dir / CURVES_FILE)
             write_mesh_ply(cad.mesh, model_dir / MESH_FILE)
@@ -103,7 +127,8 @@ def build_model(spec, recipe: Recipe, model_dir: Path, worker) -> ModelResult:
         if not isinstance(err, WireframeError):
             log.debug("model %s failed at %s:\n%s", spec.model_id, e.stage,
                       "".join(traceback.format_exception(err)))
-        result.failure = ModelFailure(spec.model_id, e.stage, type(err).__name__, message)
+        result.failure = ModelFailure(spec.model_id, e.stage, type(err).__name__, message,
+                                      kind=getattr(err, "kind", "error"))
         shutil.rmtree(model_dir, ignore_errors=True)
         result.model_dir = None
     return result

@@ -3,12 +3,19 @@
 A shard job is self-contained (recipe, shard index, model specs, output URL), so a local process,
 a Ray task or a Slurm array task runs the same function. It writes, in this order:
 
-1. the tar, under a temporary name, renamed when complete (``shards.write_shard``);
-2. its record ``_shards/shard-NNNNNN.json`` (ShardInfo, per-model stage times, QA figures and
-   failures), also atomically.
+1. its lease ``_shards/shard-NNNNNN.lease`` (``lease.Lease``: host, pid, heartbeat), held until
+   the record is written;
+2. the tar, under a temporary name, renamed when complete (``shards.write_shard``);
+3. its QA file ``_shards/shard-NNNNNN.qa.json`` (per-model and per-view label QA figures);
+4. its record ``_shards/shard-NNNNNN.json`` (ShardInfo, the planned model ids, per-model stage
+   times and views, failures; small: no per-view data), also atomically.
 
-A shard counts as done only when its record exists and names the tar's sha256, so a job killed at
-any point leaves either nothing or a complete shard (temporary files are swept on the next build).
+A shard counts as done only when its record exists for the plan's model ids and names the tar's
+size and sha256, so a job killed at any point leaves either nothing or a complete shard (its
+temporary files are swept by the next build once its lease is dead).
+
+A model whose failure may be transient (``errors.TRANSIENT_KINDS``: its CAD or render child
+crashed, was killed or timed out) is built once more on a fresh child before it counts as failed.
 """
 
 from __future__ import annotations
@@ -25,16 +32,23 @@ from pathlib import Path
 
 import fsspec
 
+from ..errors import TRANSIENT_KINDS
 from ..layout import encode_json
 from ..recipe import Recipe
+from .lease import Lease
 from .pipeline import ModelResult, build_model
 from .shards import model_members, shard_name, tar_bytes, write_atomic, write_shard_bytes
 
 RECORDS_DIR = "_shards"
+RECORD_SCHEMA = "wireframe100k.shard-record/2"
 
 
 def record_name(index: int) -> str:
     return f"{RECORDS_DIR}/{shard_name(index)[:-4]}.json"
+
+
+def qa_name(index: int) -> str:
+    return f"{RECORDS_DIR}/{shard_name(index)[:-4]}.qa.json"
 
 
 @dataclass(frozen=True)
@@ -47,6 +61,7 @@ class ShardJob:
     out_url: str
     threads: int = 1
     only_models: frozenset[str] | None = None  # rebuild these; copy the others from the old tar
+    build_id: str = ""  # the build that started the job: its retries may take its lease over
 
     @property
     def model_ids(self) -> list[str]:
@@ -63,31 +78,55 @@ def _old_members(fs, path: str) -> dict[str, list[tuple[str, bytes]]]:
 
 
 def run_shard_job(job: ShardJob, progress=None) -> dict:
-    """Build one shard and return its record (also written to ``_shards/``).
+    """Build one shard under its lease and return its record (also written to ``_shards/``).
 
     ``progress``, if given, is called as ``progress(model_id, views, failed)`` after each model.
     """
-    from ..render import RenderWorker
-
     fs, root = fsspec.core.url_to_fs(job.out_url)
     root = root.rstrip("/")
     fs.makedirs(f"{root}/{RECORDS_DIR}", exist_ok=True)
+    with Lease(fs, root, job.index, job.build_id):
+        return _build_shard(job, fs, root, progress)
+
+
+def _build_models(job: ShardJob, work: str, skip, progress) -> list[ModelResult]:
+    """Every model of the job not in ``skip``, each retried once after a transient failure."""
+    from ..cad.worker import CadWorker
+    from ..render import RenderWorker
+
+    render_cfg = job.recipe.render.model_copy(update={"model_timeout_s": job.recipe.render_timeout_s})
+    results = []
+    with RenderWorker(render_cfg, threads=job.threads) as worker, CadWorker() as cad_worker:
+        for spec in job.specs:
+            if spec.model_id in skip:
+                continue
+            r = build_model(spec, job.recipe, Path(work) / spec.model_id, worker, cad_worker)
+            if not r.ok and r.failure.kind in TRANSIENT_KINDS:  # the failed child is replaced by now
+                first = r.failure
+                r = build_model(spec, job.recipe, Path(work) / spec.model_id, worker, cad_worker)
+                r.attempts = 2
+                if not r.ok:
+                    r.failure.first_try = f"{first.kind} at {first.stage}"
+            results.append(r)
+            if progress is not None:
+                progress(spec.model_id, r.views, not r.ok)
+    return results
+
+
+def _build_shard(job: ShardJob, fs, root: str, progress) -> dict:
     t_start = time.time()
-    results: list[ModelResult] = []
     old, old_record = {}, None
     if job.only_models is not None and fs.exists(f"{root}/{shard_name(job.index)}"):
-        old = _old_members(fs, f"{root}/{shard_name(job.index)}")
         old_record = read_record(fs, root, job.index)
+        if old_record is not None and old_record.get("recipe_hash") == job.recipe.hash:
+            old = _old_members(fs, f"{root}/{shard_name(job.index)}")
+        else:  # a tar of another recipe (or without a record) has nothing to keep
+            old_record = None
+    planned = set(job.model_ids)
     with tempfile.TemporaryDirectory(prefix=f"wf100k-shard{job.index:06d}-") as work:
-        with RenderWorker(job.recipe.render, threads=job.threads) as worker:
-            for spec in job.specs:
-                if job.only_models is not None and spec.model_id not in job.only_models \
-                        and spec.model_id in old:
-                    continue
-                r = build_model(spec, job.recipe, Path(work) / spec.model_id, worker)
-                results.append(r)
-                if progress is not None:
-                    progress(spec.model_id, r.views, not r.ok)
+        skip = {m for m in old if m in planned and m not in job.only_models} if job.only_models is not None \
+            else set()
+        results = _build_models(job, work, skip, progress)
         built = {r.model_id: r for r in results}
         members, packed = [], []
         t_pack = time.perf_counter()
@@ -108,14 +147,19 @@ def run_shard_job(job: ShardJob, progress=None) -> dict:
                 r.stage_seconds["pack"] = pack_seconds / max(1, len(packed))
             if r.model_dir is not None:
                 shutil.rmtree(r.model_dir, ignore_errors=True)
-    models = {r.model_id: {"stage_seconds": r.stage_seconds, "views": r.views, "qa": r.qa}
-              for r in results if r.ok}
+    models = {r.model_id: r.summary() for r in results if r.ok}
+    qa = {r.model_id: r.qa for r in results if r.ok}
     failures = [r.failure.to_dict() for r in results if not r.ok]
     if old_record is not None:  # models copied from the old tar keep their old figures
         models = {**{m: v for m, v in old_record["models"].items() if m not in built}, **models}
-        failures += [f for f in old_record["failures"] if f["model_id"] not in built]
+        failures += [f for f in old_record["failures"] if f["model_id"] not in built and f["model_id"] in planned]
+        old_qa = read_qa(fs, root, job.index)
+        qa = {**{m: v for m, v in old_qa.items() if m not in built}, **qa}
+    write_atomic(fs, f"{root}/{qa_name(job.index)}", encode_json({m: qa[m] for m in packed if m in qa}))
     record = {
+        "schema": RECORD_SCHEMA,
         "shard": info.to_dict(),
+        "planned_ids": job.model_ids,
         "recipe_hash": job.recipe.hash,
         "models": {m: models[m] for m in packed if m in models},
         "failures": failures,
@@ -138,6 +182,15 @@ def sha256_file(fs, path: str) -> str:
         for chunk in iter(lambda: f.read(1 << 20), b""):
             h.update(chunk)
     return h.hexdigest()
+
+
+def read_qa(fs, root: str, index: int) -> dict:
+    """The per-model label QA figures of a shard (model id -> ``raster.qa.qa_model``), {} if none."""
+    path = f"{root}/{qa_name(index)}"
+    if not fs.exists(path):
+        return {}
+    with fs.open(path, "rb") as f:
+        return json.loads(f.read())
 
 
 def read_record(fs, root: str, index: int) -> dict | None:

@@ -1,7 +1,9 @@
-"""``wireframe100k status DIR``: a build in progress or finished, from its manifest and records.
+"""``wireframe100k status DIR``: a build in progress or finished, from its plan and records.
 
-Shard records are read too, so a build still running (whose manifest lags by one shard) or one
-whose driver died after workers finished is reported as it really stands.
+The shard records (small: no per-view figures) are read rather than the manifest's shard list, so
+a build still running (whose manifest is rewritten only every so many shards) or one whose driver
+died after workers finished is reported as it really stands; a record counts only when it is for
+the plan's model ids. Shards with a live lease are reported as being built.
 """
 
 from __future__ import annotations
@@ -13,8 +15,32 @@ import fsspec
 
 from ..errors import BuildError
 from .builder import FAILURES, MANIFEST
-from .shard_job import RECORDS_DIR
+from .lease import lease_is_live, read_lease
+from .plan import read_plan
+from .shard_job import RECORDS_DIR, read_record
 from .shards import TMP_MARK
+
+
+def _records(fs, root: str, manifest: dict) -> tuple[list[dict], int]:
+    """(the records that count, shards with a live lease)."""
+    plan = read_plan(fs, root)
+    records, leased = [], 0
+    if plan is not None:
+        for i, ids in enumerate(plan["shards"]):
+            rec = read_record(fs, root, i)
+            if rec is not None and rec.get("recipe_hash") == manifest["recipe_hash"] and rec.get("planned_ids") == ids:
+                records.append(rec)
+            elif lease_is_live(read_lease(fs, root, i)):
+                leased += 1
+        return records, leased
+    if fs.exists(f"{root}/{RECORDS_DIR}"):  # a manifest/1 split: no plan, records by recipe hash
+        for p in sorted(fs.ls(f"{root}/{RECORDS_DIR}", detail=False)):
+            if p.endswith(".json") and TMP_MARK not in p and not p.endswith(".qa.json"):
+                with fs.open(p, "rb") as f:
+                    rec = json.loads(f.read())
+                if rec.get("recipe_hash") == manifest["recipe_hash"]:
+                    records.append(rec)
+    return records, leased
 
 
 def split_status(url: str) -> dict:
@@ -25,14 +51,7 @@ def split_status(url: str) -> dict:
         raise BuildError("no manifest.json: not a split folder, or its build has not started", path=url)
     with fs.open(path, "rb") as f:
         manifest = json.loads(f.read())
-    records = []
-    if fs.exists(f"{root}/{RECORDS_DIR}"):
-        for p in sorted(fs.ls(f"{root}/{RECORDS_DIR}", detail=False)):
-            if p.endswith(".json") and TMP_MARK not in p:
-                with fs.open(p, "rb") as f:
-                    rec = json.loads(f.read())
-                if rec.get("recipe_hash") == manifest["recipe_hash"]:
-                    records.append(rec)
+    records, leased = _records(fs, root, manifest)
     failures = [f for r in records for f in r["failures"]]
     stage_seconds: Counter = Counter()
     models = views = 0
@@ -54,10 +73,12 @@ def split_status(url: str) -> dict:
         "views": views,
         "failed": len(failures),
         "failures_by_stage": dict(Counter(f["stage"] for f in failures)),
+        "failures_by_kind": dict(Counter(f.get("kind", "error") for f in failures)),
         "stage_seconds": dict(stage_seconds),
         "worker_seconds": wall,
         "views_per_worker_second": views / wall if wall else 0.0,
         "in_progress_temporaries": len(temporaries),
+        "shards_leased": leased,
         "failures_file": f"{url.rstrip('/')}/{FAILURES}",
     }
 
@@ -72,12 +93,16 @@ def format_status(st: dict) -> str:
     if st["failures_by_stage"]:
         lines.append("  failures " + ", ".join(f"{k}: {v}" for k, v in sorted(st["failures_by_stage"].items()))
                      + f"  (see {st['failures_file']})")
+        transient = {k: v for k, v in st["failures_by_kind"].items() if k != "error"}
+        if transient:
+            lines.append("  transient " + ", ".join(f"{k}: {v}" for k, v in sorted(transient.items()))
+                         + "  (build --retry-failed rebuilds them)")
     total = sum(st["stage_seconds"].values())
     if total:
         lines.append("  time per stage (worker seconds):")
         for stage, s in sorted(st["stage_seconds"].items(), key=lambda kv: -kv[1]):
             lines.append(f"    {stage:<8} {s:9.1f} s  {100 * s / total:5.1f} %")
         lines.append(f"  throughput {st['views_per_worker_second']:.3f} views per worker-second")
-    if st["in_progress_temporaries"]:
-        lines.append(f"  {st['in_progress_temporaries']} shard(s) being written now")
+    if st["shards_leased"]:
+        lines.append(f"  {st['shards_leased']} shard(s) being built now (live lease)")
     return "\n".join(lines)

@@ -1,10 +1,11 @@
 """``wireframe100k verify DIR``: check a split end to end and report every problem found.
 
-Checks: each shard's size and sha256 against the manifest; that each shard holds exactly the
-manifest's models and each model all its files (docs/format.md section 3); that every file parses;
-that image, depth, mask and camera sizes agree; that every curve id in a mask exists in
-``curves.json`` and the ``visible`` counts match the mask; no temporary files left; then the label
-QA over every model.
+Checks: each shard's size and sha256 against the manifest and its shard record; that every model
+of the plan (``_plan.json``) is in exactly one shard or in the failures, and no model twice; that
+each shard holds exactly the manifest's models and each model all its files (docs/format.md
+section 3); that every file parses; that image, depth, mask and camera sizes agree; that every
+curve id in a mask exists in ``curves.json`` and the ``visible`` counts match the mask; no
+temporary files left; then the label QA over every model.
 """
 
 from __future__ import annotations
@@ -20,8 +21,35 @@ import numpy as np
 from .. import layout
 from ..curves import CurveSchemaError, CurvesDocument
 from .builder import MANIFEST
-from .shard_job import sha256_file
+from .plan import read_plan
+from .shard_job import RECORDS_DIR, read_record, sha256_file
 from .shards import TMP_MARK
+
+
+def _check_identity(fs, root: str, manifest: dict, errors: list[str]) -> None:
+    """Every planned model once: packed in its planned shard, or failed there; nothing else."""
+    seen: dict[str, str] = {}
+    for entry in manifest["shards"]:
+        for m in list(entry["model_ids"]) + list(entry.get("failed", [])):
+            if m in seen:
+                errors.append(f"{root}/{entry['name']}: model {m} is also in {seen[m]}")
+            seen[m] = entry["name"]
+    plan = read_plan(fs, root)
+    if plan is None:  # a manifest/1 split has no plan to check against
+        return
+    if manifest.get("listing_hash") not in (None, plan["listing_hash"]):
+        errors.append(f"{root}/{MANIFEST}: written for another plan than {root}/_plan.json")
+    by_name = {e["name"]: e for e in manifest["shards"]}
+    for i, ids in enumerate(plan["shards"]):
+        entry = by_name.get(f"shard-{i:06d}.tar")
+        if entry is None:
+            continue  # an unfinished shard is reported as "build incomplete"
+        got = sorted(list(entry["model_ids"]) + list(entry.get("failed", [])))
+        if got != sorted(ids):
+            errors.append(f"{root}/{entry['name']}: holds or failed {got}, the plan says {sorted(ids)}")
+        rec = read_record(fs, root, i)
+        if rec is not None and rec["shard"]["sha256"] != entry["sha256"]:
+            errors.append(f"{root}/{RECORDS_DIR}: shard {i}'s record names another sha256 than the manifest")
 
 
 def _check_model(model_id: str, files: dict[str, bytes], where: str, errors: list[str]) -> int:
@@ -102,6 +130,7 @@ def verify_split(url: str, qa: bool = True) -> dict:
     for p in fs.ls(root, detail=False):
         if TMP_MARK in p.rsplit("/", 1)[-1]:
             errors.append(f"{p}: temporary file left behind")
+    _check_identity(fs, root, manifest, errors)
     qa_cfg = None
     if qa:
         from ..recipe import parse_recipe
