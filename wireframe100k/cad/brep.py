@@ -8,7 +8,8 @@ Everything here is in the CAD frame (the STEP file's units, usually mm). The cal
   over the whole shape; the curve id is the 0-based index in that map;
 - ``edge_curve(edge_id, edge, tolerance)`` -> a ``Line``, ``Ellipse`` or ``BezierChain``;
 - ``edge_flags(shape, edges, sharp_angle_deg)`` -> (sharp, seam) per edge, from the faces around it;
-- ``triangulate(shape, linear, angular)`` -> vertices, faces, vertex normals, outward-facing.
+- ``triangulate(shape, linear, angular)`` -> vertices, faces, vertex normals, outward-facing, and
+  the number of faces that failed to triangulate even after healing (``ShapeFix_Shape``).
 
 Curve direction follows the edge's underlying 3D curve and its parameter range
 (``BRepAdaptor_Curve.FirstParameter .. LastParameter``), not the edge's orientation in one face:
@@ -45,6 +46,7 @@ from OCP.GeomAbs import (
 from OCP.gp import gp_Pnt, gp_Pnt2d, gp_Vec
 from OCP.IFSelect import IFSelect_RetDone
 from OCP.ShapeAnalysis import ShapeAnalysis_Surface
+from OCP.ShapeFix import ShapeFix_Shape
 from OCP.STEPControl import STEPControl_Reader
 from OCP.TColStd import TColStd_Array1OfReal
 from OCP.TopAbs import TopAbs_EDGE, TopAbs_FACE, TopAbs_REVERSED
@@ -120,7 +122,26 @@ def read_step(path) -> TopoDS_Shape:
     shape = reader.OneShape()
     if shape.IsNull() or _count(shape, TopAbs_FACE) == 0:
         raise CadError("STEP file has no solids or shells (no faces)", path=path)
+    faces = _count(shape, TopAbs_FACE)
+    tessellated = _count_tessellated(shape)
+    if tessellated:
+        what = ("only tessellated geometry" if tessellated == faces
+                else f"{tessellated} of {faces} faces as triangles only")
+        raise CadError(f"STEP file holds {what} (e.g. AP242 tessellated shapes), no exact B-rep "
+                       "surfaces to take curves from; export it with B-rep geometry", path=path)
     return shape
+
+
+def _count_tessellated(shape) -> int:
+    """Faces with no surface (a triangulation only: what OCCT makes of STEP tessellated items)."""
+    m = TopTools_IndexedMapOfShape()
+    TopExp.MapShapes_s(shape, TopAbs_FACE, m)
+    loc = TopLoc_Location()
+    return sum(BRep_Tool.Surface_s(TopoDS.Face_s(m.FindKey(i)), loc) is None for i in range(1, m.Extent() + 1))
+
+
+def face_count(shape) -> int:
+    return _count(shape, TopAbs_FACE)
 
 
 def _count(shape, kind) -> int:
@@ -150,6 +171,8 @@ def bbox(shape) -> np.ndarray:
     """Tight axis-aligned box of the exact geometry, [[xmin, ymin, zmin], [xmax, ymax, zmax]]."""
     box = Bnd_Box()
     BRepBndLib.AddOptimal_s(shape, box, False, False)
+    if box.IsVoid():
+        raise CadError("the shape has no exact geometry to bound (its faces have no surfaces)")
     x0, y0, z0, x1, y1, z1 = box.Get()
     return np.array([[x0, y0, z0], [x1, y1, z1]])
 
@@ -295,14 +318,41 @@ def edge_flags(shape, edges, sharp_angle_deg: float) -> list[tuple[bool, bool]]:
     return out
 
 
-def triangulate(shape, linear_deflection: float, angular_deflection: float):
-    """Triangle mesh of all faces: vertices (V, 3), faces (F, 3) int64, vertex normals (V, 3).
+def heal(shape) -> TopoDS_Shape:
+    """A copy of ``shape`` repaired by ``ShapeFix_Shape`` (wires closed and ordered, small edges and
+    gaps removed, tolerances fixed), for meshing. Its edges may differ from the original's, so the
+    curves (whose ids are the original's edge map) are never taken from it."""
+    fix = ShapeFix_Shape(shape)
+    fix.Perform()
+    return fix.Shape()
 
-    ``linear_deflection`` in CAD units, ``angular_deflection`` in radians. Each B-rep face keeps
-    its own vertices (so creases stay sharp when shaded); triangle winding and normals are flipped
-    for reversed faces so that both point out of the solid.
+
+def _unmeshed(shape) -> int:
+    fmap = TopTools_IndexedMapOfShape()
+    TopExp.MapShapes_s(shape, TopAbs_FACE, fmap)
+    n = 0
+    for i in range(1, fmap.Extent() + 1):
+        tri = BRep_Tool.Triangulation_s(TopoDS.Face_s(fmap.FindKey(i)), TopLoc_Location())
+        n += tri is None or tri.NbTriangles() == 0
+    return n
+
+
+def triangulate(shape, linear_deflection: float, angular_deflection: float):
+    """Triangle mesh of all faces: vertices (V, 3), faces (F, 3) int64, vertex normals (V, 3), and
+    the number of B-rep faces without triangles.
+
+    ``linear_deflection`` in CAD units, ``angular_deflection`` in radians. When a face fails to
+    triangulate, the shape is healed (``heal``) and meshed again, and the faces that still fail are
+    counted: a face left out is a hole the render shows through and curves behind it would be
+    labelled visible, so the caller decides (``cad.unmeshed_faces``). Each B-rep face keeps its own
+    vertices (so creases stay sharp when shaded); triangle winding and normals are flipped for
+    reversed faces so that both point out of the solid.
     """
     BRepMesh_IncrementalMesh(shape, linear_deflection, False, angular_deflection, False)
+    if _unmeshed(shape):
+        shape = heal(shape)
+        BRepMesh_IncrementalMesh(shape, linear_deflection, False, angular_deflection, False)
+    failed = 0
     fmap = TopTools_IndexedMapOfShape()
     TopExp.MapShapes_s(shape, TopAbs_FACE, fmap)
     verts, tris, norms = [], [], []
@@ -312,6 +362,7 @@ def triangulate(shape, linear_deflection: float, angular_deflection: float):
         loc = TopLoc_Location()
         tri = BRep_Tool.Triangulation_s(face, loc)
         if tri is None or tri.NbTriangles() == 0:
+            failed += 1
             continue
         BRepLib_ToolTriangulatedShape.ComputeNormals_s(face, tri)
         trsf = loc.Transformation()
@@ -336,4 +387,4 @@ def triangulate(shape, linear_deflection: float, angular_deflection: float):
         offset += n
     if not tris:
         raise CadError("triangulation produced no triangles")
-    return np.concatenate(verts), np.ascontiguousarray(np.concatenate(tris)), np.concatenate(norms)
+    return np.concatenate(verts), np.ascontiguousarray(np.concatenate(tris)), np.concatenate(norms), failed

@@ -68,12 +68,31 @@ class _Clock:
         return self.timings
 
 
-def _abc_sharp(spec: ModelSpec, shape, edges, cad: CadConfig, brep) -> list[bool] | None:
-    """ABC's sharp flag per edge when the features file is beside the STEP and agrees with it.
+def _ids_mismatch(curves, raw: list[dict], features_path, tolerance: float) -> str | None:
+    """Where the STEP's edges and ABC's features entries disagree, checked by geometry: each of our
+    curves and the features curve of the same index must have the same end points (in either
+    direction) and mid point within ``tolerance`` (CAD units); None when every index agrees."""
+    theirs = {c.id: c for c in abc.features_curves(raw, np.inf, features_path)}
+    for c in curves:
+        other = theirs.get(c.id)
+        if other is None:
+            return f"curve {c.id} has no features entry of a drawable type ({raw[c.id].get('type')!r})"
+        a = c.points(np.linspace(*c.domain(), 3))
+        b = other.points(np.linspace(*other.domain(), 3))
+        d = min(np.abs(a - b).max(), np.abs(a - b[::-1]).max())
+        if d > tolerance:
+            return (f"curve {c.id} ({c.type}) lies {d:.3g} units from features entry {c.id} "
+                    f"({raw[c.id].get('type')}) at its ends or middle (tolerance {tolerance:.3g})")
+    return None
 
-    Agreement: one features entry per map edge, with the same curve type at every id. In
-    ``auto`` mode a disagreement falls back to geometric flags (logged); in ``abc`` mode it is
-    an error.
+
+def _abc_sharp(spec: ModelSpec, shape, curves, cad: CadConfig, brep, side: float) -> list[bool] | None:
+    """ABC's sharp flag per curve when the features file is beside the STEP and agrees with it.
+
+    Agreement: one features entry per map edge, and at every id the same geometry (end and mid
+    points within ``bezier_tolerance`` of the object size; a type check alone passes files whose
+    entries are shuffled). In ``auto`` mode a disagreement falls back to geometric flags (logged, and
+    ``curves.json`` says so: ``source.curve_ids`` is then "edge_map"); in ``abc`` mode it fails the model.
     """
     if cad.sharp_source == "geometry":
         return None
@@ -83,15 +102,10 @@ def _abc_sharp(spec: ModelSpec, shape, edges, cad: CadConfig, brep) -> list[bool
                            path=spec.step_path)
         return None
     raw = abc.read_features(spec.features_path)
-    problem = None
     if len(raw) != brep.edge_map_size(shape):
         problem = f"{len(raw)} features curves for {brep.edge_map_size(shape)} edges in the STEP"
     else:
-        for i, edge in edges:
-            ours, theirs = brep.curve_kind(edge), abc.abc_kind(raw[i])
-            if (theirs or "other") != ours and not (theirs is None and ours in ("bspline", "bezier", "other")):
-                problem = f"curve {i} is a {ours} in the STEP but {raw[i].get('type')!r} in the features"
-                break
+        problem = _ids_mismatch(curves, raw, spec.features_path, max(1e-6, 10 * cad.bezier_tolerance) * side)
     if problem:
         if cad.sharp_source == "abc":
             raise CadError(f"features do not match the STEP: {problem}", path=spec.features_path)
@@ -99,7 +113,7 @@ def _abc_sharp(spec: ModelSpec, shape, edges, cad: CadConfig, brep) -> list[bool
                     spec.features_path, problem)
         return None
     sharp = abc.abc_sharp(raw, spec.features_path)
-    return [sharp[i] for i, _ in edges]
+    return [sharp[c.id] for c in curves]
 
 
 def _load_step(spec: ModelSpec, step_path: Path, cad: CadConfig, clock: _Clock, source: dict) -> CadModel:
@@ -116,23 +130,52 @@ def _load_step(spec: ModelSpec, step_path: Path, cad: CadConfig, clock: _Clock, 
     keep = [not (c.type == "line" and np.array_equal(c.p0, c.p1)) for c in curves]
     edges = [e for e, k in zip(edges, keep) if k]
     curves = [c for c, k in zip(curves, keep) if k]
+    _check_curve_limits(curves, cad, step_path)
     flags = brep.edge_flags(shape, edges, cad.sharp_angle_deg)
-    sharp = _abc_sharp(spec, shape, edges, cad, brep)
+    sharp = _abc_sharp(spec, shape, curves, cad, brep, side)
     sharp_source = "geometry"
+    # Curve ids are always the STEP's edge-map indices; they are ABC's feature indices only when
+    # the features file was checked against the STEP and agreed.
+    source = {**source, "curve_ids": "edge_map"}
     if sharp is not None:
         sharp_source = "abc_features"
         flags = [(s, seam) for s, (_, seam) in zip(sharp, flags)]
         source = {**source, "features_file": spec.features_path.name,
-                  "features_sha256": sha256_file(spec.features_path)}
+                  "features_sha256": sha256_file(spec.features_path), "curve_ids": "abc_feature_index"}
     world = [replace(c.transformed(norm.scale, None, norm.t), sharp=s, seam=seam)
              for c, (s, seam) in zip(curves, flags)]
     doc = CurvesDocument(model_id=spec.model_id, curves=world, source=source,
                          normalization=norm.to_dict(), sharp_source=sharp_source)
     clock.lap("curves")
-    v, f, n = brep.triangulate(shape, cad.mesh_linear_deflection * side, cad.mesh_angular_deflection)
+    v, f, n, unmeshed = brep.triangulate(shape, cad.mesh_linear_deflection * side, cad.mesh_angular_deflection)
+    if unmeshed:
+        faces = brep.face_count(shape)
+        if cad.unmeshed_faces == "fail":
+            raise CadError(f"{unmeshed} of {faces} B-rep faces failed to triangulate, also after healing "
+                           "(ShapeFix_Shape): the render would show through them and curves behind them "
+                           "would be labelled visible (cad.unmeshed_faces: flag keeps such a model, flagged)",
+                           path=step_path)
+        log.warning("%s: %d of %d faces failed to triangulate; kept (cad.unmeshed_faces: flag)",
+                    step_path, unmeshed, faces)
+        doc.source["unmeshed_faces"] = unmeshed
+    if len(f) > cad.max_triangles:
+        raise CadError(f"the mesh has {len(f)} triangles, over cad.max_triangles ({cad.max_triangles})",
+                       path=step_path)
     mesh = trimesh.Trimesh(vertices=norm.apply(v), faces=f, vertex_normals=n, process=False)
     clock.lap("mesh")
     return CadModel(model_id=spec.model_id, curves=doc, mesh=mesh, timings=clock.done())
+
+
+MAX_CURVE_ID = 65535  # masks store curve ids as uint16 (raster.masks.MAX_CURVE_ID)
+
+
+def _check_curve_limits(curves, cad: CadConfig, path) -> None:
+    """Fail in the CAD stage, before any render, what the masks could not store."""
+    if len(curves) > cad.max_curves:
+        raise CadError(f"{len(curves)} curves, over cad.max_curves ({cad.max_curves})", path=path)
+    top = max((c.id for c in curves), default=0)
+    if top > MAX_CURVE_ID:
+        raise CadError(f"curve id {top} is over {MAX_CURVE_ID} (masks store curve ids as uint16)", path=path)
 
 
 # Length units a mesh may be written in relative to its features (m vs mm, inch vs mm, cm vs mm).
@@ -180,6 +223,10 @@ def _load_features(spec: ModelSpec, cad: CadConfig, clock: _Clock) -> CadModel:
     mesh_box = np.stack([vertices.min(axis=0), vertices.max(axis=0)])
     curves = abc.features_curves(raw, cad.bezier_tolerance * _side(_union(mesh_box, probe)),
                                  spec.features_path, index_vertices)
+    _check_curve_limits(curves, cad, spec.features_path)
+    if len(mesh_cad.faces) > cad.max_triangles:
+        raise CadError(f"the mesh has {len(mesh_cad.faces)} triangles, over cad.max_triangles "
+                       f"({cad.max_triangles})", path=spec.mesh_path)
     # Mesh vertices can miss a curved surface's extreme points; the exact curves do not.
     box = _union(mesh_box, curves)
     norm = Normalization.from_bbox(box, cad.object_size)
@@ -189,6 +236,7 @@ def _load_features(spec: ModelSpec, cad: CadConfig, clock: _Clock) -> CadModel:
               "mesh_sha256": sha256_file(spec.mesh_path)}
     if mesh_scale != 1.0:
         source["mesh_scale"] = mesh_scale
+    source["curve_ids"] = "abc_feature_index"
     doc = CurvesDocument(model_id=spec.model_id, curves=world, source=source,
                          normalization=norm.to_dict(), sharp_source="abc_features")
     clock.lap("curves")
@@ -201,8 +249,25 @@ def load_model(spec: ModelSpec, cad: CadConfig, workdir: Path | None = None) -> 
     """Read (or generate) one model; ``CadError`` for missing, empty, corrupt or surface-less input.
 
     ``workdir`` keeps a procedural part's STEP file (``<model id>.step``); without it the file
-    goes to a temporary folder that is removed afterwards.
+    goes to a temporary folder that is removed afterwards. Every failure reads
+    ``[cad] FILE: what is wrong``: a ``CadError`` raised without a file gets the model's, and an
+    exception of OpenCASCADE's (``OCP.*``) becomes a ``CadError`` quoting it.
     """
+    where = spec.step_path or spec.features_path or spec.model_id
+    try:
+        return _load(spec, cad, workdir)
+    except CadError as e:
+        if e.path is None:
+            raise CadError(e.message, path=where, kind=e.kind) from None
+        raise
+    except Exception as e:
+        if not type(e).__module__.startswith("OCP"):
+            raise
+        raise CadError(f"OpenCASCADE failed ({type(e).__name__}: {' '.join(str(e).split())})",
+                       path=where) from None
+
+
+def _load(spec: ModelSpec, cad: CadConfig, workdir: Path | None) -> CadModel:
     # OCP (and cadquery for procedural parts) is imported only when needed, and before the clock
     # starts: timings measure the work, not a once-per-process import.
     if spec.kind in ("step", "procedural"):
