@@ -78,11 +78,18 @@ class ChildLost(Exception):
         self.kind = kind
 
 
-def serve_requests(conn, handle) -> None:
-    """Child side of ``SupervisedChild``: die with the parent, say "ready", then answer each
-    request ``payload`` with ``("ok", handle(payload))`` or ``("error", exception)`` until the
-    parent closes the pipe or sends ``("close", None)``."""
+def serve_requests(conn, handle, prepare=None) -> None:
+    """Child side of ``SupervisedChild``: die with the parent, run ``prepare()`` (slow imports, so
+    that a request's time limit does not pay for them), say "ready", then answer each request
+    ``payload`` with ``("ok", handle(payload))`` or ``("error", exception)`` until the parent
+    closes the pipe or sends ``("close", None)``."""
     die_with_parent()
+    if prepare is not None:
+        try:
+            prepare()
+        except Exception as e:
+            conn.send(("error", e))
+            return
     conn.send(("ready", os.getpid()))
     while True:
         try:

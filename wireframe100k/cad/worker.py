@@ -42,8 +42,12 @@ def _load(payload):
     return load_model(spec, cad, workdir=workdir)
 
 
+def _import_kernel() -> None:
+    from . import brep, load, procedural  # noqa: F401  (OCP and cadquery: seconds, once per child)
+
+
 def _serve(conn) -> None:
-    serve_requests(conn, _load)
+    serve_requests(conn, _load, _import_kernel)
 
 
 class CadWorker:
