@@ -8,8 +8,8 @@ For each size (20 models a shard, as 100,000 models in 5,000 shards): fake model
 shard job writes it (50 views a model, stage seconds, no failures; the per-view QA goes to the
 ``.qa.json`` beside it, which the driver never reads, and is left out here); then the driver's
 work for every shard completion (``Manifest.add`` and ``flush``, which writes ``manifest.json``
-and ``failures.jsonl`` every 100 shards or 60 s) is timed as ``driver_s``, with one forced
-manifest write (``manifest_write_s``) and its size (``manifest_bytes``). ``resume_s``: a build
+and ``failures.jsonl`` after every 50th of the planned shards or 300 s) is timed as ``driver_s``,
+with one forced manifest write (``manifest_write_s``) and its size (``manifest_bytes``). ``resume_s``: a build
 started again over the finished split (records read and checked against the plan). Targets
 (one core): manifest under 20 MB and driver bookkeeping under 60 s at 100,000 models, growing
 linearly with the number of models. Prints one JSON object.

@@ -10,8 +10,8 @@ State of a split folder, and how a build moves it on (each step atomic):
   lease (``lease``); anything else is *todo*;
 - a build sweeps the temporary files of shards without a live lease, runs the todo shards (or
   exactly ``--shards`` / ``--models``; ``retry_failed`` adds the done shards that hold transient
-  failures), and rewrites ``manifest.json`` and ``failures.jsonl`` at most every
-  ``MANIFEST_EVERY_SHARDS`` shards or ``MANIFEST_EVERY_S`` seconds, and at the end.
+  failures), and rewrites ``manifest.json`` and ``failures.jsonl`` after every 50th of the
+  planned shards (``MANIFEST_WRITES``) or ``MANIFEST_EVERY_S`` seconds, and at the end.
 
 So a build killed at any moment is resumed by running it again. The manifest holds no per-model
 figures (those are in the records and the ``.qa.json`` files beside them), so it stays a few
@@ -43,8 +43,11 @@ log = logging.getLogger(__name__)
 MANIFEST = "manifest.json"
 FAILURES = "failures.jsonl"
 MANIFEST_SCHEMA = "wireframe100k.manifest/2"
-MANIFEST_EVERY_SHARDS = 100
-MANIFEST_EVERY_S = 60.0
+# The manifest is rewritten after a 50th of the planned shards (at least 10) or 300 s: about 50
+# writes whatever the size, so the driver's writing grows linearly with the split, not squared.
+MANIFEST_WRITES = 50
+MANIFEST_EVERY_SHARDS_MIN = 10
+MANIFEST_EVERY_S = 300.0
 
 
 @dataclass
@@ -145,9 +148,8 @@ def shard_entry(rec: dict) -> dict:
 class Manifest:
     """``manifest.json`` and ``failures.jsonl`` of one build, kept from the shard records.
 
-    ``add`` costs O(models of the shard); ``flush`` writes both files (atomically) when
-    ``MANIFEST_EVERY_SHARDS`` shards were added or ``MANIFEST_EVERY_S`` seconds passed since the
-    last write, or when forced.
+    ``add`` costs O(models of the shard); ``flush`` writes both files (atomically) when ``every``
+    shards were added or ``MANIFEST_EVERY_S`` seconds passed since the last write, or when forced.
     """
 
     def __init__(self, fs, root: str, plan: BuildPlan, recipe_text: str):
@@ -158,6 +160,7 @@ class Manifest:
         self.entries: dict[int, dict] = {}
         self.failures: dict[int, list[dict]] = {}
         self.figures: dict[int, tuple[int, int, dict]] = {}  # index -> (models, views, stage seconds)
+        self.every = max(MANIFEST_EVERY_SHARDS_MIN, len(plan.shards) // MANIFEST_WRITES)
         self.unwritten = 0
         self.written_at = 0.0
         self.writes = 0
@@ -190,7 +193,7 @@ class Manifest:
 
     def flush(self, force: bool = False) -> bool:
         now = time.monotonic()
-        if not force and self.unwritten < MANIFEST_EVERY_SHARDS and now - self.written_at < MANIFEST_EVERY_S:
+        if not force and self.unwritten < self.every and now - self.written_at < MANIFEST_EVERY_S:
             return False
         write_atomic(self.fs, f"{self.root}/{MANIFEST}", json.dumps(self.to_dict(), separators=(",", ":")).encode())
         lines = [json.dumps(f) + "\n" for i in sorted(self.failures) for f in self.failures[i]]
