@@ -95,3 +95,45 @@ def test_build_leaves_a_leased_shard_to_its_builder(tmp_path):
     assert (out / "shard-000000.tar.tmp-1234").exists() and not (out / "shard-000000.tar").exists()
     st = json.loads(cli("status", out, "--json").stdout)
     assert st["shards_done"] == 1 and st["shards_leased"] == 1 and not st["complete"]
+
+
+def test_render_timeout_default_scales_with_views_pixels_and_samples():
+    assert Recipe(name="x").render_timeout_s == 300 + 50 * 50  # 50 views at 512x512, 16 samples
+    small = Recipe(name="x", views={"count": 4, "width": 256, "height": 256}, render={"samples": 64})
+    assert small.render_timeout_s == 300 + 50 * 4 * 0.25 * 4
+    assert Recipe(name="x", render={"model_timeout_s": 0}).render_timeout_s == 0
+
+
+CHILDREN = """
+import sys, time
+from wireframe100k.cad import spec_from_input
+from wireframe100k.cad.worker import CadWorker
+from wireframe100k.recipe import CadConfig, RenderConfig
+from wireframe100k.render import RenderWorker
+if __name__ == "__main__":
+    cad, render = CadWorker(), RenderWorker(RenderConfig(), threads=1)
+    cad.load(spec_from_input("procedural:3"), CadConfig())
+    render._start()
+    print(cad._child.pid, render.pid, flush=True)
+    time.sleep(600)
+"""
+
+
+def test_cad_and_render_children_die_with_their_parent(tmp_path):
+    import signal
+    import subprocess
+    import sys
+
+    script = tmp_path / "children.py"
+    script.write_text(CHILDREN)
+    parent = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, text=True)
+    try:
+        pids = [int(x) for x in parent.stdout.readline().split()]
+        assert len(pids) == 2 and all(process_start_ticks(p) is not None for p in pids)
+    finally:
+        parent.send_signal(signal.SIGKILL)  # the parent alone: no cleanup code of its runs
+        parent.wait()
+    deadline = time.time() + 60
+    while any(process_start_ticks(p) is not None for p in pids):
+        assert time.time() < deadline, f"children {pids} outlived their parent"
+        time.sleep(0.05)
