@@ -36,7 +36,7 @@ masks:
   width_px: 1.0
   min_visible_px: 1
 shards:
-  models_per_shard: 3
+  models_per_shard: 4
 """
 
 
@@ -60,7 +60,7 @@ def test_crash_and_hang_are_contained_then_retried(tmp_path):
     recipe = tmp_path / "r.yaml"
     recipe.write_text(RECIPE.format(path=src))
     out = tmp_path / "split"
-    # shards: [a, crash, hang] [hole, tess, z]; the hook is read only in the CAD child
+    # shards: [a, crash, hang, hole] [tess, z]; the hook is read only in the CAD child
     env = {**os.environ, TEST_FAULT_ENV: "segv=crash;hang=hang"}
     p = cli("build", recipe, "--out", out, "--workers", "1", "--no-progress", env=env)
     assert "built 2 shard(s), skipped 0 done; 2 model(s) ok, 4 failed" in p.stdout
@@ -78,7 +78,7 @@ def test_crash_and_hang_are_contained_then_retried(tmp_path):
     before = {p.name: p.stat().st_mtime_ns for p in out.glob("shard-*.tar")}
 
     # (e) without the fault, --retry-failed rebuilds exactly shard 0, and in it only the transient
-    # failures; shard 1 (a face that fails to mesh, a tessellated file: not transient) stays as it is
+    # failures (not the face that fails to mesh); shard 1 (a tessellated file: not transient) stays
     p = cli("build", recipe, "--out", out, "--retry-failed", "--no-progress")
     assert "built 1 shard(s), skipped 1 done; 2 model(s) ok, 0 failed" in p.stdout
     after = {p.name: p.stat().st_mtime_ns for p in out.glob("shard-*.tar")}

@@ -118,14 +118,16 @@ def _build_shard(job: ShardJob, fs, root: str, progress) -> dict:
     old, old_record = {}, None
     if job.only_models is not None and fs.exists(f"{root}/{shard_name(job.index)}"):
         old_record = read_record(fs, root, job.index)
-        if old_record is not None and old_record.get("recipe_hash") == job.recipe.hash:
+        if old_record is not None and old_record.get("recipe_hash") == job.recipe.hash \
+                and record_is_valid(fs, root, old_record):
             old = _old_members(fs, f"{root}/{shard_name(job.index)}")
         else:  # a tar of another recipe (or without a record) has nothing to keep
             old_record = None
     planned = set(job.model_ids)
     with tempfile.TemporaryDirectory(prefix=f"wf100k-shard{job.index:06d}-") as work:
-        skip = {m for m in old if m in planned and m not in job.only_models} if job.only_models is not None \
-            else set()
+        # A partial rebuild keeps every other model as the old record has it: packed in the old tar,
+        # or failed (a non-transient failure is not retried by --retry-failed).
+        skip = planned - job.only_models if old_record is not None else set()
         results = _build_models(job, work, skip, progress)
         built = {r.model_id: r for r in results}
         members, packed = [], []
