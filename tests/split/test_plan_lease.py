@@ -137,3 +137,19 @@ def test_cad_and_render_children_die_with_their_parent(tmp_path):
     while any(process_start_ticks(p) is not None for p in pids):
         assert time.time() < deadline, f"children {pids} outlived their parent"
         time.sleep(0.05)
+
+
+def test_manifest_versions_the_loader_and_builder_accept(tmp_path):
+    from wireframe100k.data.reader import shard_urls
+    from wireframe100k.errors import DataError
+
+    old = {"schema": "wireframe100k.manifest/1", "recipe_hash": "0" * 64, "shards_planned": 1,
+           "shards": [{"name": "shard-000000.tar", "sha256": "0" * 64, "bytes": 0, "model_ids": ["m"],
+                       "models": {"m": {"views": 50, "qa": {"per_view": []}}}}]}
+    (tmp_path / "manifest.json").write_text(json.dumps(old))
+    assert shard_urls(tmp_path) == [f"{tmp_path}/shard-000000.tar"]  # the loader reads /1 ...
+    p = cli("build", SMOKE, "--out", tmp_path, "--no-progress", check=False)  # ... the builder refuses it
+    assert p.returncode == 2 and "written by an older builder (manifest/1" in p.stderr
+    (tmp_path / "manifest.json").write_text(json.dumps({**old, "schema": "wireframe100k.manifest/3"}))
+    with pytest.raises(DataError, match="manifest/3"):
+        shard_urls(tmp_path)
