@@ -101,7 +101,10 @@ def serve_requests(conn, handle, prepare=None) -> None:
         try:
             conn.send(("ok", handle(payload)))
         except Exception as e:  # the request's failure goes back to the parent; the child serves on
-            conn.send(("error", e))
+            try:
+                conn.send(("error", e))
+            except Exception:  # an exception that does not pickle: its text does
+                conn.send(("error", RuntimeError(f"{type(e).__name__}: {e}")))
 
 
 class SupervisedChild:
