@@ -86,35 +86,27 @@ def run_shard_job(job: ShardJob, progress=None) -> dict:
     root = root.rstrip("/")
     fs.makedirs(f"{root}/{RECORDS_DIR}", exist_ok=True)
     with Lease(fs, root, job.index, job.build_id):
-        return _build_shard(job, fs, root, progress)
+        return _run_shard_job(job, progress, fs, root)
 
 
-def _build_models(job: ShardJob, work: str, skip, progress) -> list[ModelResult]:
-    """Every model of the job not in ``skip``, each retried once after a transient failure."""
+def _build_with_retry(spec, recipe: Recipe, model_dir: Path, worker, cad_worker) -> ModelResult:
+    """One model; built once more after a transient failure (the lost child is replaced by then)."""
+    r = build_model(spec, recipe, model_dir, worker, cad_worker)
+    if not r.ok and r.failure.kind in TRANSIENT_KINDS:
+        first = r.failure
+        r = build_model(spec, recipe, model_dir, worker, cad_worker)
+        r.attempts = 2
+        if not r.ok:
+            r.failure.first_try = f"{first.kind} at {first.stage}"
+    return r
+
+
+def _run_shard_job(job: ShardJob, progress, fs, root: str) -> dict:
     from ..cad.worker import CadWorker
     from ..render import RenderWorker
 
-    render_cfg = job.recipe.render.model_copy(update={"model_timeout_s": job.recipe.render_timeout_s})
-    results = []
-    with RenderWorker(render_cfg, threads=job.threads) as worker, CadWorker() as cad_worker:
-        for spec in job.specs:
-            if spec.model_id in skip:
-                continue
-            r = build_model(spec, job.recipe, Path(work) / spec.model_id, worker, cad_worker)
-            if not r.ok and r.failure.kind in TRANSIENT_KINDS:  # the failed child is replaced by now
-                first = r.failure
-                r = build_model(spec, job.recipe, Path(work) / spec.model_id, worker, cad_worker)
-                r.attempts = 2
-                if not r.ok:
-                    r.failure.first_try = f"{first.kind} at {first.stage}"
-            results.append(r)
-            if progress is not None:
-                progress(spec.model_id, r.views, not r.ok)
-    return results
-
-
-def _build_shard(job: ShardJob, fs, root: str, progress) -> dict:
     t_start = time.time()
+    results: list[ModelResult] = []
     old, old_record = {}, None
     if job.only_models is not None and fs.exists(f"{root}/{shard_name(job.index)}"):
         old_record = read_record(fs, root, job.index)
@@ -124,11 +116,19 @@ def _build_shard(job: ShardJob, fs, root: str, progress) -> dict:
         else:  # a tar of another recipe (or without a record) has nothing to keep
             old_record = None
     planned = set(job.model_ids)
+    # A partial rebuild keeps every other model as the old record has it: packed in the old tar,
+    # or failed (a non-transient failure is not retried by --retry-failed).
+    skip = planned - job.only_models if old_record is not None else set()
+    render_cfg = job.recipe.render.model_copy(update={"model_timeout_s": job.recipe.render_timeout_s})
     with tempfile.TemporaryDirectory(prefix=f"wf100k-shard{job.index:06d}-") as work:
-        # A partial rebuild keeps every other model as the old record has it: packed in the old tar,
-        # or failed (a non-transient failure is not retried by --retry-failed).
-        skip = planned - job.only_models if old_record is not None else set()
-        results = _build_models(job, work, skip, progress)
+        with RenderWorker(render_cfg, threads=job.threads) as worker, CadWorker() as cad_worker:
+            for spec in job.specs:
+                if spec.model_id in skip:
+                    continue
+                r = _build_with_retry(spec, job.recipe, Path(work) / spec.model_id, worker, cad_worker)
+                results.append(r)
+                if progress is not None:
+                    progress(spec.model_id, r.views, not r.ok)
         built = {r.model_id: r for r in results}
         members, packed = [], []
         t_pack = time.perf_counter()
