@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 import os
 import socket
+import sys
 import threading
 import time
 from dataclasses import dataclass
@@ -35,13 +36,13 @@ def _job_id() -> str | None:
         if os.environ.get(var):
             task = os.environ.get("SLURM_ARRAY_TASK_ID")
             return f"slurm:{os.environ[var]}" + (f"_{task}" if task else "")
-    try:
-        import ray
-
-        if ray.is_initialized():
-            return f"ray:{ray.get_runtime_context().get_task_id()}"
-    except Exception:  # no Ray, or not inside a task: no job id to record
-        pass
+    ray = sys.modules.get("ray")  # only where Ray runs this process: importing it costs seconds
+    if ray is not None:
+        try:
+            if ray.is_initialized():
+                return f"ray:{ray.get_runtime_context().get_task_id()}"
+        except Exception:  # not inside a task: no job id to record
+            pass
     return None
 
 
