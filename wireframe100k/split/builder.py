@@ -248,7 +248,7 @@ def make_plan(fs, root: str, recipe: Recipe, allow_replan: bool = False) -> tupl
     if not allow_replan:
         raise BuildError(f"the source lists other models than this split's plan: {change.describe()}. "
                          "Pass --replan to rebuild exactly those shards (added models go to new "
-                         "shards), or --overwrite with a new --out to start over", path=f"{root}/{PLAN_FILE}")
+                         "shards), or build into a new --out to start over", path=f"{root}/{PLAN_FILE}")
     log.warning("the source's listing changed: %s", change.describe())
     write_plan(fs, root, plan)
     return plan, change
