@@ -8,6 +8,7 @@ import math
 import shutil
 from types import SimpleNamespace
 
+import fsspec
 import numpy as np
 import pytest
 
@@ -18,7 +19,7 @@ from wireframe100k.corpus.lists import id_list_path, read_id_list
 from wireframe100k.corpus.select import select_models
 from wireframe100k.corpus.survey import survey_chunk, write_rows
 from wireframe100k.recipe import CadConfig, SourceConfig, load_recipe, parse_recipe
-from wireframe100k.split.builder import BuildPlan
+from wireframe100k.split.builder import make_plan
 
 STEP = next(ABC_SAMPLE.glob("*_step_000.step"))
 STATS = next(ABC_SAMPLE.glob("*_stats_000.yml"))
@@ -99,14 +100,15 @@ def _recipe(root, **dedupe):
                                     "dedupe": {"against": str(root.parent / "test_ids.txt"), **dedupe}}}})
 
 
-def test_a_test_objects_copy_never_enters_the_training_selection(abc_root):
+def test_a_test_objects_copy_never_enters_the_training_selection(abc_root, tmp_path):
     sel = select_models(_recipe(abc_root))
     status = dict(zip((r["model_id"] for r in sel.rows), sel.status))
     assert status == {"00010050": "test_duplicate", "00010051": "selected"}
     hit = sel.detail[[r["model_id"] for r in sel.rows].index("00010050")].split()
     assert hit[:3] == ["00000050", "000", "chamfer"] and float(hit[3]) < THRESHOLD
     assert sel.detail[[r["model_id"] for r in sel.rows].index("00010051")] == ""  # same signature, not a copy
-    plan = BuildPlan.make(_recipe(abc_root))  # the builder's hook: the selected model, nothing else
+    fs = fsspec.filesystem("file")
+    plan, _ = make_plan(fs, str(tmp_path), _recipe(abc_root))  # the builder's hook: the selected model only
     assert [[s.model_id for s in shard] for shard in plan.shards] == [["00010051"]]
     assert plan.selection.files()["selection_ids.txt"] == b"00010051 000\n"
     # without the leakage check both pass; count 1 then takes one of them

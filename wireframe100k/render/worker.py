@@ -30,7 +30,7 @@ import traceback
 from pathlib import Path
 
 from ..errors import RenderError, WireframeError
-from ..proc import die_with_parent
+from ..proc import describe_exit, die_with_parent, exit_kind
 
 log = logging.getLogger(__name__)
 
@@ -239,16 +239,10 @@ class RenderWorker:
     def _died(self, doing: str) -> RenderError:
         self._proc.join(5)
         code = self._proc.exitcode
-        how = f"exit code {code}"
-        if code is not None and code < 0:
-            try:
-                how = f"killed by {signal.Signals(-code).name}"
-            except ValueError:
-                how = f"killed by signal {-code}"
         tail = self._log_tail()
         pid = self._kill()
-        return RenderError(f"the render worker (pid {pid}) died ({how}) while {doing}"
-                           + (f"; last lines of its log:\n{tail}" if tail else ""))
+        return RenderError(f"the render worker (pid {pid}) died ({describe_exit(code)}) while {doing}"
+                           + (f"; last lines of its log:\n{tail}" if tail else ""), kind=exit_kind(code))
 
     def _receive(self, timeout: float | None, doing: str):
         conn = self._conn
@@ -265,7 +259,7 @@ class RenderWorker:
             if deadline is not None and time.monotonic() >= deadline:
                 pid = self._kill()
                 raise RenderError(f"the render worker (pid {pid}) took over {timeout:g} s while "
-                                  f"{doing} and was killed (render.model_timeout_s)")
+                                  f"{doing} and was killed (render.model_timeout_s)", kind="timeout")
 
     def render(self, mesh_path, scene: dict, out_dir, assets_dir=None) -> dict:
         """Render every view of ``scene`` (``wireframe100k.scene.sample_scene``) of the mesh file

@@ -114,7 +114,7 @@ class ModelCheckpoints:
         self.restored.append(model_id)
         if meta["failure"] is not None:
             return ModelResult(model_id, None, stage_seconds=meta["stage_seconds"],
-                               failure=ModelFailure(**meta["failure"]))
+                               failure=ModelFailure(**meta["failure"]), attempts=meta.get("attempts", 1))
         model_dir = Path(model_dir)
         if model_dir.exists():
             shutil.rmtree(model_dir)
@@ -128,7 +128,7 @@ class ModelCheckpoints:
                 with open(model_dir / name, "wb") as out:
                     shutil.copyfileobj(tar.extractfile(m), out)
         return ModelResult(model_id, model_dir, stage_seconds=meta["stage_seconds"], views=meta["views"],
-                           qa=meta["qa"])
+                           qa=meta["qa"], attempts=meta.get("attempts", 1), flags=meta.get("flags", {}))
 
     def save(self, result: ModelResult, device: str | None) -> None:
         """Checkpoint a model just built: its files (if it succeeded), then its record."""
@@ -139,6 +139,7 @@ class ModelCheckpoints:
         meta = {"schema": CHECKPOINT_SCHEMA, "recipe_hash": self.recipe_hash, "model_id": result.model_id,
                 "stage_seconds": result.stage_seconds, "views": result.views, "qa": result.qa,
                 "failure": None if result.ok else result.failure.to_dict(), "device": device,
+                "attempts": result.attempts, "flags": result.flags,
                 "host": os.uname().nodename, "pid": os.getpid(), "time": time.time()}
         self._write(f"{self.dir}/{result.model_id}.json", lambda f: f.write(encode_json(meta)))
         if device:
