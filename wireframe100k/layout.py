@@ -5,7 +5,8 @@ leaves a half-written file under a final name, and deterministic (same arrays, s
 timestamps in PNG, EXR or NPZ), so a rebuilt model can be compared by hash.
 
 Arrays: ``rgb`` (H, W, 3) uint8 RGB order; ``depth`` (H, W) float32 metres, 0 where nothing is hit;
-``fg`` (H, W) bool or uint8; curve pixels ``yx`` (N, 2) uint16 and ``id`` (N,) uint16.
+``fg`` (H, W) bool or uint8; curve pixels ``yx`` (N, 2) uint16 and ``id`` (N,) uint16; B-rep face
+ids ``face`` (H, W) int32, -1 where no face of the object is seen (``vNNN.face.png``: 16-bit, face + 1).
 """
 
 from __future__ import annotations
@@ -26,6 +27,13 @@ SCENE_FILE = "scene.json"
 MESH_FILE = "mesh.ply"
 VIEW_SUFFIXES = ("rgb.png", "depth.exr", "fg.png", "curves.npz", "view.json")
 MODEL_FILES = (CURVES_FILE, SCENE_FILE, MESH_FILE)
+# Per-view B-rep face ids: written only for models whose mesh.ply has a per-triangle face id
+# (B-rep sources), so not one of the VIEW_SUFFIXES every view must have.
+FACE_SUFFIX = "face.png"
+# The mesh.ply face property holding each triangle's B-rep face index.
+MESH_FACE_ID = "face_id"
+# Largest face index a 16-bit face.png holds (it stores face + 1, 0 = no face).
+MAX_FACE_ID = np.iinfo(np.uint16).max - 1
 
 
 class LayoutError(ValueError):
@@ -208,6 +216,27 @@ def decode_curve_pixels(data: bytes) -> tuple[np.ndarray, np.ndarray]:
     return yx, ids
 
 
+def encode_face_ids(face: np.ndarray) -> bytes:
+    """16-bit grey PNG bytes of face ids (H, W) (-1 = none), stored as face + 1."""
+    face = np.asarray(face)
+    if face.ndim != 2:
+        raise LayoutError(f"face ids must be (H, W), got shape {face.shape}")
+    if face.size and (face.min() < -1 or face.max() > MAX_FACE_ID):
+        raise LayoutError(f"face ids must be in [-1, {MAX_FACE_ID}], got {face.min()}..{face.max()}")
+    ok, buf = cv2.imencode(".png", (face + 1).astype(np.uint16), [cv2.IMWRITE_PNG_COMPRESSION, 3])
+    if not ok:
+        raise LayoutError("PNG encoding failed")
+    return buf.tobytes()
+
+
+def decode_face_ids(data: bytes) -> np.ndarray:
+    """(H, W) int32 face ids, -1 = none, from the bytes of a 16-bit ``face.png``."""
+    img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+    if img is None or img.ndim != 2 or img.dtype != np.uint16:
+        raise LayoutError("not a 16-bit grey PNG of face ids")
+    return img.astype(np.int32) - 1
+
+
 def encode_json(obj) -> bytes:
     """Canonical JSON bytes (indented, key order as given, trailing newline)."""
     return (json.dumps(obj, indent=1) + "\n").encode()
@@ -226,6 +255,10 @@ def write_fg(path, fg: np.ndarray) -> None:
 
 def write_depth(path, depth: np.ndarray) -> None:
     atomic_write(path, encode_depth_exr(depth))
+
+
+def write_face_ids(path, face: np.ndarray) -> None:
+    atomic_write(path, encode_face_ids(face))
 
 
 def write_curve_pixels(path, yx, ids) -> None:
@@ -254,6 +287,10 @@ def read_fg(path) -> np.ndarray:
 
 def read_depth(path) -> np.ndarray:
     return _with_path(path, decode_depth_exr)
+
+
+def read_face_ids(path) -> np.ndarray:
+    return _with_path(path, decode_face_ids)
 
 
 def read_curve_pixels(path) -> tuple[np.ndarray, np.ndarray]:

@@ -8,7 +8,9 @@ Everything here is in the CAD frame (the STEP file's units, usually mm). The cal
   over the whole shape; the curve id is the 0-based index in that map;
 - ``edge_curve(edge_id, edge, tolerance)`` -> a ``Line``, ``Ellipse`` or ``BezierChain``;
 - ``edge_flags(shape, edges, sharp_angle_deg)`` -> (sharp, seam) per edge, from the faces around it;
-- ``triangulate(shape, linear, angular)`` -> vertices, faces, vertex normals, outward-facing.
+- ``triangulate(shape, linear, angular)`` -> vertices, faces, vertex normals, outward-facing, and
+  the B-rep face index of each triangle (``TopExp.MapShapes(shape, TopAbs_FACE)`` order, 0-based);
+- ``edge_faces(shape, edges)`` -> the B-rep face indices (same order) each edge bounds.
 
 Curve direction follows the edge's underlying 3D curve and its parameter range
 (``BRepAdaptor_Curve.FirstParameter .. LastParameter``), not the edge's orientation in one face:
@@ -295,8 +297,29 @@ def edge_flags(shape, edges, sharp_angle_deg: float) -> list[tuple[bool, bool]]:
     return out
 
 
+def edge_faces(shape, edges) -> list[tuple[int, ...]]:
+    """For each ``(id, edge)`` of ``edges``, the sorted indices of the B-rep faces it bounds, in the
+    canonical face order of ``triangulate`` (``TopExp.MapShapes(shape, TopAbs_FACE)``, 0-based):
+    two for a crease or a smooth edge, one for a seam or an open shell's border, none for a free wire."""
+    fmap = TopTools_IndexedMapOfShape()
+    TopExp.MapShapes_s(shape, TopAbs_FACE, fmap)
+    ancestors = TopTools_IndexedDataMapOfShapeListOfShape()
+    TopExp.MapShapesAndAncestors_s(shape, TopAbs_EDGE, TopAbs_FACE, ancestors)
+    out = []
+    for _, edge in edges:
+        found = set()
+        if ancestors.Contains(edge):
+            for f in ancestors.FindFromKey(edge):
+                index = fmap.FindIndex(f)
+                if index > 0:
+                    found.add(index - 1)
+        out.append(tuple(sorted(found)))
+    return out
+
+
 def triangulate(shape, linear_deflection: float, angular_deflection: float):
-    """Triangle mesh of all faces: vertices (V, 3), faces (F, 3) int64, vertex normals (V, 3).
+    """Triangle mesh of all faces: vertices (V, 3), faces (F, 3) int64, vertex normals (V, 3), and
+    the B-rep face index (F,) int64 of each triangle (see ``edge_faces``).
 
     ``linear_deflection`` in CAD units, ``angular_deflection`` in radians. Each B-rep face keeps
     its own vertices (so creases stay sharp when shaded); triangle winding and normals are flipped
@@ -305,7 +328,7 @@ def triangulate(shape, linear_deflection: float, angular_deflection: float):
     BRepMesh_IncrementalMesh(shape, linear_deflection, False, angular_deflection, False)
     fmap = TopTools_IndexedMapOfShape()
     TopExp.MapShapes_s(shape, TopAbs_FACE, fmap)
-    verts, tris, norms = [], [], []
+    verts, tris, norms, owner = [], [], [], []
     offset = 0
     for i in range(1, fmap.Extent() + 1):
         face = TopoDS.Face_s(fmap.FindKey(i))
@@ -333,7 +356,9 @@ def triangulate(shape, linear_deflection: float, angular_deflection: float):
         verts.append(v)
         norms.append(vn)
         tris.append(f + offset)
+        owner.append(np.full(len(f), i - 1, dtype=np.int64))
         offset += n
     if not tris:
         raise CadError("triangulation produced no triangles")
-    return np.concatenate(verts), np.ascontiguousarray(np.concatenate(tris)), np.concatenate(norms)
+    return (np.concatenate(verts), np.ascontiguousarray(np.concatenate(tris)), np.concatenate(norms),
+            np.concatenate(owner))

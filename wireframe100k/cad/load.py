@@ -22,6 +22,7 @@ import trimesh
 
 from ..curves import CurvesDocument, curves_bbox
 from ..errors import CadError
+from ..layout import MESH_FACE_ID
 from ..recipe import CadConfig
 from . import abc
 from .mesh import read_mesh
@@ -117,6 +118,7 @@ def _load_step(spec: ModelSpec, step_path: Path, cad: CadConfig, clock: _Clock, 
     edges = [e for e, k in zip(edges, keep) if k]
     curves = [c for c, k in zip(curves, keep) if k]
     flags = brep.edge_flags(shape, edges, cad.sharp_angle_deg)
+    faces = {c.id: f for c, f in zip(curves, brep.edge_faces(shape, edges))}
     sharp = _abc_sharp(spec, shape, edges, cad, brep)
     sharp_source = "geometry"
     if sharp is not None:
@@ -127,10 +129,11 @@ def _load_step(spec: ModelSpec, step_path: Path, cad: CadConfig, clock: _Clock, 
     world = [replace(c.transformed(norm.scale, None, norm.t), sharp=s, seam=seam)
              for c, (s, seam) in zip(curves, flags)]
     doc = CurvesDocument(model_id=spec.model_id, curves=world, source=source,
-                         normalization=norm.to_dict(), sharp_source=sharp_source)
+                         normalization=norm.to_dict(), sharp_source=sharp_source, faces=faces)
     clock.lap("curves")
-    v, f, n = brep.triangulate(shape, cad.mesh_linear_deflection * side, cad.mesh_angular_deflection)
+    v, f, n, face_id = brep.triangulate(shape, cad.mesh_linear_deflection * side, cad.mesh_angular_deflection)
     mesh = trimesh.Trimesh(vertices=norm.apply(v), faces=f, vertex_normals=n, process=False)
+    mesh.face_attributes[MESH_FACE_ID] = face_id.astype(np.int32)
     clock.lap("mesh")
     return CadModel(model_id=spec.model_id, curves=doc, mesh=mesh, timings=clock.done())
 

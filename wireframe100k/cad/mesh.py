@@ -1,7 +1,9 @@
 """Meshes in and out: ``write_mesh_ply`` (the model's ``mesh.ply``) and ``read_mesh`` (ABC OBJ/STL).
 
 No OCP here. Vertices are float64 (V, 3), faces int64 (F, 3); the PLY stores float32 positions and
-vertex normals (metres, world frame) and int32 indices.
+vertex normals (metres, world frame) and int32 indices, and for B-rep sources a per-face int32
+property ``face_id`` (``layout.MESH_FACE_ID``: the triangle's B-rep face index, the order of
+``cad.brep.edge_faces``), from the mesh's ``face_attributes``.
 """
 
 from __future__ import annotations
@@ -18,7 +20,8 @@ from ..layout import atomic_write
 def write_mesh_ply(mesh: trimesh.Trimesh, path) -> None:
     """Binary little-endian PLY with vertex normals; same mesh, same bytes; written atomically."""
     path = Path(path)
-    atomic_write(path, trimesh.exchange.ply.export_ply(mesh, encoding="binary", vertex_normal=True))
+    atomic_write(path, trimesh.exchange.ply.export_ply(mesh, encoding="binary", vertex_normal=True,
+                                                             include_attributes=True))
 
 
 def read_mesh(path) -> trimesh.Trimesh:

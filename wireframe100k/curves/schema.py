@@ -103,6 +103,14 @@ def curve_from_dict(d: Any, index: int = 0) -> Curve:
     raise CurveSchemaError(f"{where}: field 'type' must be one of 'line', 'ellipse', 'bezier', got {kind!r}")
 
 
+def _faces(d: dict, where: str) -> tuple[int, ...]:
+    """The optional ``faces`` field of a curve: a list of non-negative face indices."""
+    v = d["faces"]
+    if not isinstance(v, list) or not all(isinstance(f, int) and not isinstance(f, bool) and f >= 0 for f in v):
+        raise CurveSchemaError(f"{where}: field 'faces' must be a list of non-negative integers, got {v!r}")
+    return tuple(sorted(v))
+
+
 def _r(x) -> Any:
     """Plain-Python floats for JSON (repr round-trips float64 exactly)."""
     return np.asarray(x, dtype=np.float64).tolist()
@@ -131,6 +139,9 @@ class CurvesDocument:
     ``normalization`` holds ``scale``, ``translation`` and ``object_size`` so that
     p_world = scale * p_cad + translation (docs/format.md section 1).
     ``sharp_source`` says where the ``sharp`` flags came from ("geometry" or "abc_features").
+    ``faces`` {curve id: sorted B-rep face indices the curve's edge bounds} (the face order of the
+    mesh's ``face_id`` and of ``vNNN.face.png``); written as each curve's optional ``faces`` field,
+    empty where the source has no B-rep faces (ABC features + mesh, synthetic curves).
     """
 
     model_id: str
@@ -139,6 +150,7 @@ class CurvesDocument:
     normalization: dict = field(default_factory=lambda: {"scale": 1.0, "translation": [0.0, 0.0, 0.0],
                                                          "object_size": 1.0})
     sharp_source: str = "geometry"
+    faces: dict[int, tuple[int, ...]] = field(default_factory=dict)
 
     def by_id(self) -> dict[int, Curve]:
         return {c.id: c for c in self.curves}
@@ -146,7 +158,13 @@ class CurvesDocument:
     def to_dict(self) -> dict:
         return {"schema": SCHEMA, "model_id": self.model_id, "source": self.source,
                 "normalization": self.normalization, "sharp_source": self.sharp_source,
-                "curves": [curve_to_dict(c) for c in self.curves]}
+                "curves": [self._curve_dict(c) for c in self.curves]}
+
+    def _curve_dict(self, c: Curve) -> dict:
+        d = curve_to_dict(c)
+        if c.id in self.faces:
+            d["faces"] = [int(f) for f in self.faces[c.id]]
+        return d
 
     @classmethod
     def from_dict(cls, d: Any) -> CurvesDocument:
@@ -168,8 +186,10 @@ class CurvesDocument:
         norm = d.get("normalization", {"scale": 1.0, "translation": [0.0, 0.0, 0.0], "object_size": 1.0})
         if not isinstance(norm, dict) or not {"scale", "translation"} <= set(norm):
             raise CurveSchemaError("field 'normalization' must hold 'scale' and 'translation'")
+        faces = {c.id: _faces(raw[i], f"curve #{i} (id {c.id})") for i, c in enumerate(curves)
+                 if "faces" in raw[i]}
         return cls(model_id=d["model_id"], curves=curves, source=d.get("source", {}),
-                   normalization=norm, sharp_source=d.get("sharp_source", "geometry"))
+                   normalization=norm, sharp_source=d.get("sharp_source", "geometry"), faces=faces)
 
     def dumps(self) -> str:
         """Canonical JSON text: same document, same bytes."""

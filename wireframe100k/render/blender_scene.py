@@ -19,6 +19,8 @@ from ..errors import RenderError
 from .camera import blender_camera_params
 
 OBJECT_PASS_INDEX = 1
+# Blender's Object.pass_index is a 16-bit signed value.
+MAX_PASS_INDEX = 32767
 # Smooth shading within a CAD face, sharp across creases: edges above this angle stay sharp.
 SHARP_ANGLE_DEG = 30.0
 # Bump "distance": height 1 of a texture pattern is this many metres of relief.
@@ -112,6 +114,26 @@ def add_mesh_object(vertices: np.ndarray, faces: np.ndarray):
     obj.pass_index = OBJECT_PASS_INDEX
     bpy.context.scene.collection.objects.link(obj)
     return obj
+
+
+def add_face_objects(vertices: np.ndarray, faces: np.ndarray, face_id: np.ndarray) -> list:
+    """The object as one Blender object per B-rep face (``add_mesh_object`` on that face's
+    triangles), pass index ``OBJECT_PASS_INDEX + face id``: the Object Index pass is then the face
+    id at the pixel centre (``passes.read_passes``). Shading is unchanged: each B-rep face already
+    has its own vertices, so no normal is smoothed across faces either way."""
+    if face_id.max() + OBJECT_PASS_INDEX > MAX_PASS_INDEX:
+        raise RenderError(f"the mesh has face ids up to {int(face_id.max())}; Blender's pass index "
+                          f"holds at most {MAX_PASS_INDEX - OBJECT_PASS_INDEX}")
+    order = np.argsort(face_id, kind="stable")
+    ids, starts = np.unique(face_id[order], return_index=True)
+    objects = []
+    for fid, tris in zip(ids, np.split(order, starts[1:])):
+        used, local = np.unique(faces[tris], return_inverse=True)
+        obj = add_mesh_object(vertices[used], local.reshape(-1, 3))
+        obj.name = f"object-face-{int(fid)}"
+        obj.pass_index = OBJECT_PASS_INDEX + int(fid)
+        objects.append(obj)
+    return objects
 
 
 def _frame_empty(name: str, rotation_deg) -> bpy.types.Object:

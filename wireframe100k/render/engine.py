@@ -24,9 +24,10 @@ from .passes import read_passes
 GPU_BACKENDS = ("OPTIX", "CUDA", "HIP", "ONEAPI", "METAL")
 
 
-def load_mesh(path) -> tuple[np.ndarray, np.ndarray]:
-    """Vertices (V, 3) float64 and triangles (F, 3) int64 of a mesh file, or ``RenderError`` if it
-    is missing, unreadable, empty, has non-finite vertices or faces indexing no vertex."""
+def load_mesh(path) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """Vertices (V, 3) float64, triangles (F, 3) int64 and B-rep face ids (F,) int64 (None where
+    the PLY has no ``face_id`` property) of a mesh file, or ``RenderError`` if it is missing,
+    unreadable, empty, has non-finite vertices, faces indexing no vertex or negative face ids."""
     import trimesh
 
     path = Path(path)
@@ -46,7 +47,14 @@ def load_mesh(path) -> tuple[np.ndarray, np.ndarray]:
                           "coordinates", path=path)
     if F.min() < 0 or F.max() >= len(V):
         raise RenderError(f"mesh faces index vertices outside 0..{len(V) - 1}", path=path)
-    return V, F
+    raw = mesh.metadata.get("_ply_raw", {}).get("face", {}).get("data")  # trimesh keeps PLY extras here
+    face_id = None
+    if raw is not None and layout.MESH_FACE_ID in (raw.dtype.names or ()):
+        face_id = np.asarray(raw[layout.MESH_FACE_ID], dtype=np.int64).reshape(-1)
+        if len(face_id) != len(F) or face_id.min() < 0:
+            raise RenderError(f"mesh property {layout.MESH_FACE_ID!r} must hold one non-negative id per "
+                              "triangle", path=path)
+    return V, F, face_id
 
 
 def prepare_out_dir(out_dir: Path) -> None:
@@ -136,13 +144,16 @@ def check_views(views: list[dict], where) -> None:
 
 
 def build(V: np.ndarray, F: np.ndarray, scene: dict, assets_root: Path | None, device: str,
-          threads: int):
-    """A fresh Blender scene for ``scene`` with the mesh (V, F); returns (camera, backend)."""
+          threads: int, face_id: np.ndarray | None = None):
+    """A fresh Blender scene for ``scene`` with the mesh (V, F), one object per B-rep face where
+    ``face_id`` (F,) is given; returns (camera, backend)."""
     bs.reset()
     backend = select_device(device)
     configure(scene["render"], backend, threads)
-    obj = bs.add_mesh_object(V, F)
-    obj.data.materials.append(bs.object_material(scene["material"], assets_root))
+    objects = [bs.add_mesh_object(V, F)] if face_id is None else bs.add_face_objects(V, F, face_id)
+    material = bs.object_material(scene["material"], assets_root)
+    for obj in objects:
+        obj.data.materials.append(material)
     if scene["ground"].get("enabled"):
         bs.add_ground(scene["ground"], assets_root)
     bs.setup_world(scene["lighting"], assets_root)
@@ -173,9 +184,9 @@ def render_model(mesh_path, scene: dict, out_dir, scratch_dir, device: str = "cp
         raise RenderError("the scene has no cameras", path=out_dir)
     check_views(views, mesh_path)
     prepare_out_dir(out_dir)
-    V, F = load_mesh(mesh_path)
+    V, F, face_id = load_mesh(mesh_path)
     root = assets_dir if assets_dir is not None else scene.get("assets", {}).get("cache_dir")
-    cam, backend = build(V, F, scene, None if root is None else Path(root), device, threads)
+    cam, backend = build(V, F, scene, None if root is None else Path(root), device, threads, face_id)
     times = {"scene_build": time.perf_counter() - t0, "cycles": 0.0, "cycles_sync": 0.0,
              "cycles_render": 0.0, "write": 0.0}
     exr = scratch / f"render-{os.getpid()}.exr"
@@ -194,9 +205,11 @@ def render_model(mesh_path, scene: dict, out_dir, scratch_dir, device: str = "cp
             p = read_passes(exr, bs.OBJECT_PASS_INDEX)
             times["cycles_sync"] += p["cycles_sync"]
             times["cycles_render"] += p["cycles_render"]
-            for suffix, write, data in (("rgb.png", layout.write_rgb, p["rgb"]),
-                                        ("depth.exr", layout.write_depth, p["depth"]),
-                                        ("fg.png", layout.write_fg, p["fg"]),
+            files = [("rgb.png", layout.write_rgb, p["rgb"]), ("depth.exr", layout.write_depth, p["depth"]),
+                     ("fg.png", layout.write_fg, p["fg"])]
+            if face_id is not None:
+                files.append((layout.FACE_SUFFIX, layout.write_face_ids, p["face"]))
+            for suffix, write, data in (*files,
                                         ("view.json", layout.write_json,
                                          {k: view[k] for k in ("K", "w2c", "width", "height")})):
                 _write(out_dir / layout.view_name(i, suffix), write, data, written)

@@ -5,6 +5,11 @@ linear Rec.709), ``ViewLayer.Depth`` (channel ``...Depth.Z``: camera-z of the fi
 where the ray hit nothing) and ``ViewLayer.Object Index`` (channel ``...Object Index.X``: the object's
 ``pass_index`` of the first sample). The first sample is at the pixel centre, so depth and index
 are not anti-aliased, while Combined is (pixel filter).
+
+Face ids: a mesh with B-rep face ids is built as one Blender object per B-rep face, with pass index
+``object_index + face id`` (the ground has 0), so the object index of the first sample is the face
+seen at the pixel centre, exactly as the depth. (An AOV would not do: Cycles accumulates AOVs over
+all samples, filter-jittered, so a pixel on a face boundary would average two ids.)
 """
 
 from __future__ import annotations
@@ -36,8 +41,10 @@ def _find(parts: dict, suffix: str, path) -> np.ndarray:
 
 def read_passes(path, object_index: int = 1) -> dict:
     """``rgb`` (H, W, 3) uint8 sRGB, ``depth`` (H, W) float32 (camera z in m, 0 where nothing was
-    hit), ``fg`` (H, W) bool (pixels whose first hit is the object with ``object_index``), and
-    Cycles' own timings from the header, ``cycles_sync`` and ``cycles_render`` (seconds, 0 if absent).
+    hit), ``fg`` (H, W) bool (pixels whose first hit is the object: pass index >= ``object_index``),
+    ``face`` (H, W) int32 (pass index - ``object_index`` on ``fg``, -1 elsewhere: the B-rep face id
+    where the object is built one object per face), and Cycles' own timings from the header,
+    ``cycles_sync`` and ``cycles_render`` (seconds, 0 if absent).
     """
     import OpenEXR
 
@@ -51,8 +58,10 @@ def read_passes(path, object_index: int = 1) -> dict:
     depth = _find(parts, "Depth.Z", path).astype(np.float32)
     index = _find(parts, "Object Index.X", path)
     depth = np.where(np.isfinite(depth) & (depth > 0) & (depth < NO_HIT_DEPTH), depth, 0.0)
-    out = {"rgb": linear_to_srgb8(combined[..., :3]), "depth": depth.astype(np.float32),
-           "fg": np.rint(index).astype(np.int64) == object_index}
+    index = np.rint(index).astype(np.int64)
+    fg = index >= object_index
+    out = {"rgb": linear_to_srgb8(combined[..., :3]), "depth": depth.astype(np.float32), "fg": fg,
+           "face": np.where(fg, index - object_index, -1).astype(np.int32)}
     for key, name in (("cycles_sync", "synchronization_time"), ("cycles_render", "render_time")):
         value = next((v for k, v in header.items() if k.startswith("cycles.") and k.endswith(name)), None)
         out[key] = parse_blender_time(value) if isinstance(value, str) else 0.0
