@@ -1,6 +1,6 @@
 """The masks stage on one model folder (docs/format.md section 3): read ``curves.json`` and each view's
-``vNNN.depth.exr`` and ``vNNN.view.json``, write ``vNNN.curves.npz`` and add ``visible`` to
-``vNNN.view.json``. Every write is atomic and byte-deterministic (``wireframe100k.layout``)."""
+``vNNN.depth.exr``, ``vNNN.view.json`` and, where present, ``vNNN.face.png``, write ``vNNN.curves.npz``
+and add ``visible`` to ``vNNN.view.json``. Every write is atomic and byte-deterministic (``wireframe100k.layout``)."""
 
 from __future__ import annotations
 
@@ -45,6 +45,18 @@ def load_view(model_dir, index: int) -> tuple[dict, Camera, np.ndarray]:
     return meta, camera, depth
 
 
+def load_face_ids(model_dir, index: int) -> np.ndarray | None:
+    """B-rep face ids (H, W) int32 (-1 = none) of view ``index`` from ``vNNN.face.png``, None where
+    the model has none (a source without B-rep faces, or data written before the face-id pass)."""
+    path = Path(model_dir) / layout.view_name(index, layout.FACE_SUFFIX)
+    if not path.is_file():
+        return None
+    try:
+        return layout.read_face_ids(path)
+    except layout.LayoutError as e:
+        raise MaskError(str(e).removeprefix(f"{path}: "), path=path) from None
+
+
 def write_model_masks(model_dir, cfg: MaskConfig | None = None) -> dict:
     """Write every view's ``vNNN.curves.npz`` and its ``visible`` counts in ``vNNN.view.json``.
 
@@ -60,7 +72,7 @@ def write_model_masks(model_dir, cfg: MaskConfig | None = None) -> dict:
     d = Path(model_dir)
     doc = load_curves(d)
     try:
-        prepared = PreparedCurves(doc.curves)
+        prepared = PreparedCurves(doc.curves, doc.faces)
     except MaskError as e:
         raise MaskError(e.message, path=d / layout.CURVES_FILE) from None
     views = layout.view_indices(d)
@@ -69,7 +81,8 @@ def write_model_masks(model_dir, cfg: MaskConfig | None = None) -> dict:
     per_view, total = [], 0
     for i in views:
         meta, camera, depth = load_view(d, i)
-        vm = curve_masks(prepared, camera, depth, cfg, where=str(d / layout.view_name(i, "depth.exr")))
+        face = load_face_ids(d, i)
+        vm = curve_masks(prepared, camera, depth, cfg, where=str(d / layout.view_name(i, "depth.exr")), face=face)
         layout.write_curve_pixels(d / layout.view_name(i, "curves.npz"), vm.yx, vm.ids)
         out = {k: v for k, v in meta.items() if k != "visible"}
         out["visible"] = {str(k): int(vm.visible[k]) for k in sorted(vm.visible)}

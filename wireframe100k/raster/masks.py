@@ -19,6 +19,15 @@ Pipeline for one view (all curves at once, numpy):
    passes; in a concave crease the depth is a ridge along the crease and the best corner lies
    within a pixel of it, which the slope term covers; a point behind a surface by more than tol,
    with all four corners on that surface, fails. See docs/masks.md for the measurements.
+   **Topological test**, where the view has B-rep face ids (``vNNN.face.png``) and the curve knows
+   its faces (``curves.json`` ``faces``): the sample is visible when one of the 4 pixel centres
+   around it sees one of the curve's own faces, hidden when they see other faces only. A curve is
+   an edge of its faces, so where the pixels around it see other faces only it is behind them,
+   whatever its distance from their outline and however thin they are (the depth test lets a
+   curve within about a pixel behind an outline, or within tol behind a surface, through). Where
+   the 4 see no face of the object at all (a sample off every face: a sliver of the object too
+   thin to cover a pixel centre, or nothing), the 4 x 4 pixels around decide the same way, and
+   where those see no face either, the depth test.
 4. Draw: every pixel whose centre is within ``width_px / 2`` of a visible sample is in that curve's
    mask (samples < 0.5 px apart make this the pixels within width/2 of the visible curve, to
    0.03 px). Pixels are unique per curve and kept once per curve, so shared pixels repeat across ids.
@@ -52,6 +61,8 @@ _MAX_SAMPLES = 1 << 18
 # Equal-length pieces of a curve that get their own sample spacing (from their own nearest depth).
 _PIECES = 8
 MAX_CURVE_ID = np.iinfo(np.uint16).max
+# Padding of PreparedCurves.faces: no face id (face maps hold >= -1).
+_NO_FACE = -2
 
 
 @dataclass(frozen=True)
@@ -81,11 +92,12 @@ class ViewMasks:
 class PreparedCurves:
     """Curves as dense polylines with cumulative arc length, built once and resampled per view.
 
-    ``ids`` (C,) int64 sorted ascending; ``lengths`` (C,) metres; ``bbox`` (C, 2, 3) world.
-    Zero-length curves are kept (length 0) and yield a single sample.
+    ``ids`` (C,) int64 sorted ascending; ``lengths`` (C,) metres; ``bbox`` (C, 2, 3) world;
+    ``faces`` (C, K) int64 B-rep faces of each curve (from ``faces`` {id: face ids}), padded
+    with -2. Zero-length curves are kept (length 0) and yield a single sample.
     """
 
-    def __init__(self, curves: Iterable[Curve]):
+    def __init__(self, curves: Iterable[Curve], faces: dict[int, tuple[int, ...]] | None = None):
         curves = sorted(curves, key=lambda c: c.id)
         ids = np.array([c.id for c in curves], dtype=np.int64)
         if len(ids) and (ids.min() < 0 or ids.max() > MAX_CURVE_ID):
@@ -96,6 +108,13 @@ class PreparedCurves:
         self.ids = ids
         self.sharp = np.array([c.sharp for c in curves], dtype=bool)
         self.seam = np.array([c.seam for c in curves], dtype=bool)
+        # faces (C, K) int64: each curve's B-rep faces, padded with _NO_FACE (matches no face id)
+        faces = faces or {}
+        width = max([len(faces.get(int(i), ())) for i in ids] + [1])
+        self.faces = np.full((len(ids), width), _NO_FACE, dtype=np.int64)
+        for row, cid in enumerate(ids):
+            own = faces.get(int(cid), ())
+            self.faces[row, :len(own)] = own
         pts, arcs = [], []
         for c in curves:
             t0, t1 = c.domain()
@@ -176,11 +195,12 @@ class PreparedCurves:
 
 
 def prepare_curves(curves) -> PreparedCurves:
-    """``PreparedCurves`` from a ``CurvesDocument``, a sequence of ``Curve`` or a ``PreparedCurves``."""
+    """``PreparedCurves`` from a ``CurvesDocument`` (with its curves' faces), a sequence of
+    ``Curve`` or a ``PreparedCurves``."""
     if isinstance(curves, PreparedCurves):
         return curves
     if isinstance(curves, CurvesDocument):
-        curves = curves.curves
+        return PreparedCurves(curves.curves, curves.faces)
     return PreparedCurves(curves)
 
 
@@ -199,13 +219,26 @@ def check_depth(depth, camera: Camera, where: str = "depth") -> np.ndarray:
     return depth
 
 
+def check_face_ids(face, camera: Camera, where: str = "face ids") -> np.ndarray:
+    """The face-id map as int64 (H, W), or ``MaskError`` if its size differs from the camera's or
+    it holds ids below -1."""
+    face = np.asarray(face)
+    if face.ndim != 2 or face.shape != (camera.height, camera.width):
+        raise MaskError(f"{where}: face-id map is {face.shape}, the camera is "
+                        f"{camera.width}x{camera.height} (expected shape ({camera.height}, {camera.width}))")
+    if not np.issubdtype(face.dtype, np.integer) or (face.size and face.min() < -1):
+        raise MaskError(f"{where}: face-id map must hold integers >= -1 (-1 = no face)")
+    return face.astype(np.int64, copy=False)
+
+
 class VisibilityTest:
     """The visibility test of one view (module docstring, step 3).
 
-    ``depth`` (H, W) float32 camera z, 0 = no hit; the tolerances from ``cfg``.
+    ``depth`` (H, W) float32 camera z, 0 = no hit; the tolerances from ``cfg``; ``face`` (H, W)
+    B-rep face ids (-1 = no face of the object) for the topological test, or None.
     """
 
-    def __init__(self, camera: Camera, depth, cfg: MaskConfig, where: str = "depth"):
+    def __init__(self, camera: Camera, depth, cfg: MaskConfig, where: str = "depth", face=None):
         self.camera = camera
         self.W, self.H = int(camera.width), int(camera.height)
         d = check_depth(depth, camera, where)
@@ -225,6 +258,8 @@ class VisibilityTest:
         self.f = float(math.sqrt(K[0, 0] * K[1, 1]))
         self.tol_m = float(cfg.depth_tolerance_m)
         self.tol_px = float(cfg.depth_tolerance_px)
+        # face ids padded by two pixels of "no face": the 4 x 4 block around any in-frustum sample
+        self.face = None if face is None else np.pad(check_face_ids(face, camera, where), 2, constant_values=-1)
 
     def project(self, points) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """uv (N, 2) pixels, camera z (N,), and in-frustum flags (N,) of world points (N, 3)."""
@@ -239,12 +274,30 @@ class VisibilityTest:
         inside = front & (u >= -0.5) & (u <= self.W - 0.5) & (v >= -0.5) & (v <= self.H - 0.5)
         return np.stack([u, v], axis=1), z, inside
 
-    def visible(self, uv: np.ndarray, z: np.ndarray, inside: np.ndarray) -> np.ndarray:
-        """Visibility flags (N,) of projected samples (``inside`` from ``project``)."""
+    def visible(self, uv: np.ndarray, z: np.ndarray, inside: np.ndarray, faces: np.ndarray | None = None
+                ) -> np.ndarray:
+        """Visibility flags (N,) of projected samples (``inside`` from ``project``); ``faces`` (N, K)
+        the B-rep faces of each sample's curve (``PreparedCurves.faces[owner]``) for the
+        topological test, which applies to the samples of curves with faces in views with a
+        face-id map; the others get the depth test."""
         i = np.floor(np.where(inside, uv[:, 0], 0.0)).astype(np.int64) + 1
         j = np.floor(np.where(inside, uv[:, 1], 0.0)).astype(np.int64) + 1
         tol = self.tol_m + self.tol_px * z / self.f
-        return inside & (self.cellmax[j, i] >= z - tol)
+        depth_ok = self.cellmax[j, i] >= z - tol
+        if self.face is None or faces is None:
+            return inside & depth_ok
+        # the 4 x 4 pixel centres around each sample (rows floor(v) - 1 .. floor(v) + 2, same for
+        # columns) in the padded map; its middle 2 x 2 is the cell of ``cellmax``
+        block = self.face[j[:, None, None] + np.arange(4)[None, :, None],
+                          i[:, None, None] + np.arange(4)[None, None, :]]  # (N, 4, 4)
+        is_own = (block[..., None] == faces[:, None, None, :]).any(axis=3)
+        cell_own, cell_any = is_own[:, 1:3, 1:3].any(axis=(1, 2)), (block[:, 1:3, 1:3] >= 0).any(axis=(1, 2))
+        wide_own, wide_any = is_own.any(axis=(1, 2)), (block >= 0).any(axis=(1, 2))
+        # own face in the cell: visible; other faces only: hidden; no face in the cell (a sub-pixel
+        # sliver of the object, or none): the same question on the 4 x 4 block, then the depth test
+        off = ~cell_any & np.where(wide_any, wide_own, depth_ok)
+        topological = (faces >= 0).any(axis=1)
+        return inside & np.where(topological, cell_own | off, depth_ok)
 
     def sample_spacing(self, prepared: PreparedCurves, index: np.ndarray) -> np.ndarray:
         """World spacing (C, ``_PIECES``) on equal-length pieces of curves ``index`` that keeps
@@ -282,18 +335,19 @@ def _stamp(uv: np.ndarray, owner: np.ndarray, radius: float, W: int, H: int) -> 
 
 
 def curve_masks(curves, camera: Camera, depth, cfg: MaskConfig | None = None,
-                where: str = "depth") -> ViewMasks:
+                where: str = "depth", face=None) -> ViewMasks:
     """Occlusion-aware curve pixels of one view (see the module docstring).
 
     ``curves``: a ``CurvesDocument``, a sequence of ``Curve`` (world frame, metres) or a
     ``PreparedCurves`` (faster when one model has many views); ``camera``: the view's ``Camera``;
-    ``depth`` (H, W) camera z in metres, 0 where nothing was hit; ``cfg``: ``recipe.MaskConfig``.
-    ``where`` names the depth map in errors. Raises ``MaskError`` on a depth map of the wrong size
-    or with NaN/negative values, and on curve ids outside uint16.
+    ``depth`` (H, W) camera z in metres, 0 where nothing was hit; ``cfg``: ``recipe.MaskConfig``;
+    ``face`` (H, W) B-rep face ids (-1 = none) for the topological test, or None.
+    ``where`` names the depth map in errors. Raises ``MaskError`` on a depth or face map of the
+    wrong size, NaN/negative depth, and on curve ids outside uint16.
     """
     cfg = MaskConfig() if cfg is None else cfg
     prepared = prepare_curves(curves)
-    test = VisibilityTest(camera, depth, cfg, where)
+    test = VisibilityTest(camera, depth, cfg, where, face)
     W, H = test.W, test.H
     sel = prepared.subset(cfg.curves)
     ids = prepared.ids[sel]
@@ -301,7 +355,7 @@ def curve_masks(curves, camera: Camera, depth, cfg: MaskConfig | None = None,
         return ViewMasks(np.zeros((0, 2), np.uint16), np.zeros(0, np.uint16), {}, {}, W, H)
     pts, owner, weight = prepared.sample(sel, test.sample_spacing(prepared, sel))
     uv, z, inside = test.project(pts)
-    vis = test.visible(uv, z, inside)
+    vis = test.visible(uv, z, inside, prepared.faces[sel][owner])
     # visible share of the in-frustum length (pieces differ in spacing: weigh samples by the
     # length they stand for; a zero-length curve, all weights 0, by its one sample)
     weight = np.where(prepared.lengths[sel][owner] > 0, weight, 1.0)

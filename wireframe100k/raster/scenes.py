@@ -169,15 +169,19 @@ def orbit_cameras(n: int, target, distance: float = 2.2, width: int = 256, heigh
     return out
 
 
-def write_model_folder(model_dir, model_id: str, mesh: trimesh.Trimesh, curves, cams) -> CurvesDocument:
+def write_model_folder(model_dir, model_id: str, mesh: trimesh.Trimesh, curves, cams,
+                       triangle_face=None, faces=None) -> CurvesDocument:
     """Write a model folder as the renderer would, with the z-buffer as renderer: ``curves.json``,
     ``scene.json``, ``mesh.ply`` and per view ``rgb.png`` (Lambert shading of the face normals),
-    ``depth.exr``, ``fg.png``, ``view.json`` (no masks yet: that is the masks stage)."""
+    ``depth.exr``, ``fg.png``, ``view.json`` (no masks yet: that is the masks stage); with
+    ``triangle_face`` (F,) B-rep face ids also ``face.png``, and ``faces`` {curve id: faces} in
+    ``curves.json`` (``prism`` outputs)."""
     from pathlib import Path
 
     d = Path(model_dir)
     d.mkdir(parents=True, exist_ok=True)
-    doc = CurvesDocument(model_id=model_id, curves=list(curves), source={"kind": "synthetic"})
+    doc = CurvesDocument(model_id=model_id, curves=list(curves), source={"kind": "synthetic"},
+                         faces=dict(faces or {}))
     doc.save(d / layout.CURVES_FILE)
     layout.write_json(d / layout.SCENE_FILE, {"synthetic": True, "cameras": [c.to_dict() for c in cams]})
     (d / layout.MESH_FILE).write_bytes(mesh.export(file_type="ply"))
@@ -190,5 +194,121 @@ def write_model_folder(model_dir, model_id: str, mesh: trimesh.Trimesh, curves, 
         layout.write_rgb(d / layout.view_name(i, "rgb.png"), rgb.astype(np.uint8))
         layout.write_depth(d / layout.view_name(i, "depth.exr"), depth)
         layout.write_fg(d / layout.view_name(i, "fg.png"), fid >= 0)
+        if triangle_face is not None:
+            face = np.where(fid >= 0, np.asarray(triangle_face)[np.maximum(fid, 0)], -1)
+            layout.write_face_ids(d / layout.view_name(i, layout.FACE_SUFFIX), face)
         layout.write_json(d / layout.view_name(i, "view.json"), cam.to_dict())
     return doc
+
+
+def prism(profile, cap_quads, y0: float, y1: float):
+    """A prism: the closed polygon ``profile`` (P, 2) of (x, z) points extruded along y from ``y0``
+    to ``y1``, with its caps made of the convex quads ``cap_quads`` (lists of 4 indices into
+    ``profile`` or of (x, z) points) that tile the polygon. B-rep faces: side k (profile edge k ->
+    k + 1) is face k, the caps at y0 and y1 are faces P and P + 1.
+
+    Returns (mesh, face_id (F,) int64 of each triangle, curves, faces {curve id: its two faces}):
+    curve k (0..P-1) is the extrusion edge at profile vertex k (faces k - 1 and k), curve P + k
+    and 2P + k the edges of side k on the caps at y0 and y1.
+    """
+    prof = np.asarray(profile, float)
+    P = len(prof)
+
+    def at(xz, y):
+        return [xz[0], y, xz[1]]
+
+    V, F, fid = [], [], []
+
+    def quad(pts, face):
+        base = len(V)
+        V.extend(pts)
+        F.extend([(base, base + 1, base + 2), (base, base + 2, base + 3)])
+        fid.extend([face, face])
+
+    for k in range(P):
+        a, b = prof[k], prof[(k + 1) % P]
+        quad([at(a, y0), at(b, y0), at(b, y1), at(a, y1)], k)
+    for face, y in ((P, y0), (P + 1, y1)):
+        for q in cap_quads:
+            quad([at(prof[i] if np.ndim(i) == 0 else np.asarray(i, float), y) for i in q], face)
+    mesh = trimesh.Trimesh(np.array(V), np.array(F), process=False)
+    curves, faces = [], {}
+    for k in range(P):
+        curves.append(Line(id=k, p0=at(prof[k], y0), p1=at(prof[k], y1)))
+        faces[k] = tuple(sorted(((k - 1) % P, k)))
+    for base, face, y in ((P, P, y0), (2 * P, P + 1, y1)):
+        for k in range(P):
+            curves.append(Line(id=base + k, p0=at(prof[k], y), p1=at(prof[(k + 1) % P], y)))
+            faces[base + k] = (k, face)
+    return mesh, np.array(fid, dtype=np.int64), curves, faces
+
+
+def thin_plate(thickness: float = 0.01, side: float = 1.0):
+    """A square plate ``side`` x ``side`` x ``thickness`` on z = 0 (``prism`` outputs)."""
+    h = side / 2
+    return prism([(-h, 0.0), (h, 0.0), (h, thickness), (-h, thickness)], [(0, 1, 2, 3)], -h, h)
+
+
+def bent_sheet(thickness: float = 0.001, base: float = 0.6, flange: float = 0.4, width: float = 0.8):
+    """A sheet-metal bracket: a sheet ``thickness`` thick bent at 90 deg, a ``base`` x ``width``
+    leg lying on z = 0 and a ``flange`` tall leg standing at its +x end (``prism`` outputs)."""
+    x0, x1, t = -base / 2, base / 2, thickness
+    profile = [(x0, 0.0), (x1, 0.0), (x1, flange), (x1 - t, flange), (x1 - t, t), (x0, t)]
+    return prism(profile, [(0, (x1 - t, 0.0), 4, 5), ((x1 - t, 0.0), 1, 2, 3)], -width / 2, width / 2)
+
+
+def face_ids(mesh: trimesh.Trimesh, triangle_face, cam: Camera) -> tuple[np.ndarray, np.ndarray]:
+    """(depth (H, W), B-rep face ids (H, W), -1 = none) of ``mesh`` from ``cam`` by the z-buffer,
+    ``triangle_face`` (F,) the face of each triangle."""
+    depth, tri = rasterize(mesh.vertices, mesh.faces, cam.K, cam.w2c, cam.width, cam.height)
+    return depth, np.where(tri >= 0, np.asarray(triangle_face)[np.maximum(tri, 0)], -1).astype(np.int32)
+
+
+def label_errors(yx, ids, curves, cam: Camera, mesh, width_px: float, spacing_px: float = 0.25,
+                 slack_px: float = 1.0) -> dict:
+    """Mask pixels of one view against exact visibility, with no allowance near outlines.
+
+    Every curve is sampled ``spacing_px`` apart in the image; a sample is visible when the segment
+    from the camera to it crosses no triangle (``ray_visible``, slack 1 um). ``hidden_pixels``:
+    mask pixels of a curve farther than ``width_px / 2 + slack_px`` from every visible sample of
+    that curve (drawn where the curve is hidden; ``slack_px`` forgives where a visible piece ends);
+    ``hidden_curve_pixels``: those of curves with no visible sample at all; ``missed_px``: image
+    length (pixels) of visible curve with no mask pixel of its curve within ``width_px / 2 +
+    slack_px``, and ``missed_covered_px`` the part of it that another curve's mask covers there
+    (a curve within a pixel of another, as the two edges of a sub-pixel face); ``visible_px``:
+    image length of the visible curve.
+    """
+    from scipy.spatial import cKDTree
+
+    yx, ids = np.asarray(yx).astype(np.int64), np.asarray(ids).astype(np.int64)
+    out = {"hidden_pixels": 0, "hidden_curve_pixels": 0, "missed_px": 0.0, "missed_covered_px": 0.0,
+           "visible_px": 0.0}
+    reach = width_px / 2 + slack_px
+    every = cKDTree(yx[:, ::-1].astype(float)) if len(yx) else None
+    f = cam.K[0, 0]
+    for c in curves:
+        z = cameras.to_camera(c.points(np.linspace(*c.domain(), 64)), cam.w2c)[:, 2]
+        pts = c.sample(spacing_px * max(0.05, z.min()) / f / 1.2)
+        uv, zz = cam.project(pts)
+        inside = (zz > 0) & (uv[:, 0] >= -0.5) & (uv[:, 0] <= cam.width - 0.5) \
+            & (uv[:, 1] >= -0.5) & (uv[:, 1] <= cam.height - 0.5)
+        vis = inside & ray_visible(pts, cam.center, mesh, slack=1e-6)
+        drawn = yx[ids == c.id][:, ::-1].astype(float)
+        step = np.linalg.norm(np.diff(uv, axis=0), axis=1)
+        seg_vis = vis[1:] & vis[:-1]
+        out["visible_px"] += float(step[seg_vis].sum())
+        if len(drawn):
+            if vis.any():
+                d, _ = cKDTree(uv[vis]).query(drawn)
+                out["hidden_pixels"] += int((d > reach).sum())
+            else:
+                out["hidden_pixels"] += len(drawn)
+                out["hidden_curve_pixels"] += len(drawn)
+        if seg_vis.any():
+            mid = 0.5 * (uv[1:] + uv[:-1])[seg_vis]
+            d = cKDTree(drawn).query(mid)[0] if len(drawn) else np.full(len(mid), np.inf)
+            out["missed_px"] += float(step[seg_vis][d > reach].sum())
+            if every is not None and (d > reach).any():
+                covered = every.query(mid[d > reach])[0] <= width_px / 2
+                out["missed_covered_px"] += float(step[seg_vis][d > reach][covered].sum())
+    return out
