@@ -85,6 +85,10 @@ def cmd_fit(args) -> int:
     print(f"{doc.model_id}: {len(doc.curves)} curves ({types or 'none'}) from {len(doc.source['views'])} views "
           f"in {t['total']:.1f} s (lift {t['lift']:.1f}, init {t['init']:.1f}, refine {t['refine']:.1f}) "
           f"-> {args.out}")
+    skipped = result.stats["skipped"]
+    if skipped:
+        print(f"{doc.model_id}: {len(skipped)} instance(s) not fitted: "
+              + "; ".join(f"id {k['id']}: {k['reason']}" for k in skipped))
     if args.stats:
         write_json(Path(args.stats), {"model_id": doc.model_id, "timings_s": t, "stats": result.stats,
                                       "settings": settings.to_dict()})

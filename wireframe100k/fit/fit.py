@@ -74,7 +74,7 @@ def load_predictions(pred_dir, model_id: str) -> Predictions:
 class FitResult:
     document: CurvesDocument
     timings: dict[str, float]   # seconds: lift, init, refine, total
-    stats: dict                 # lifting counts, instances seen / fitted, refinement loss terms
+    stats: dict                 # lifting counts, instances seen / fitted / skipped (id, reason), loss terms
 
 
 def _inputs(model_data, masks, s: FitSettings):
@@ -105,14 +105,25 @@ def fit(model_data, masks="gt", settings: FitSettings = FitSettings(),
     views, classes = _inputs(model_data, masks, s)
     lifted = lift_views(views, s)
     t_lift = time.perf_counter()
-    curves, insts = [], []
+    curves, insts, skipped = [], [], []
     for cid, inst in sorted(lifted.instances.items()):
         if len(inst.voxels) < s.min_points:
+            skipped.append({"id": int(cid), "reason": f"{len(inst.voxels)} lifted points (min_points "
+                                                      f"{s.min_points})"})
             continue
-        cands = candidates(inst.voxels, lifted.unit, s, rng, classes.get(cid))
+        cls = classes.get(cid)
+        try:
+            cands = candidates(inst.voxels, lifted.unit, s, rng, cls)
+        except (ValueError, IndexError, ArithmeticError, np.linalg.LinAlgError) as e:
+            # numerical trouble on odd points: report this instance and fit the others
+            skipped.append({"id": int(cid), "reason": f"fit failed ({type(e).__name__}: {e})"})
+            continue
         if cands:
             curves.append(replace(cands[0].curve, id=cid))
             insts.append(inst)
+        else:
+            skipped.append({"id": int(cid), "reason": f"no {cls or 'curve'} fits its {len(inst.voxels)} "
+                                                      "lifted points (all in one place, or not of that shape)"})
     t_init = time.perf_counter()
     info = {}
     if s.iterations > 0 and curves:
@@ -126,7 +137,7 @@ def fit(model_data, masks="gt", settings: FitSettings = FitSettings(),
                          normalization=dict(model_data.curves.normalization))
     stats = {"lift": lifted.stats, "unit_m": lifted.unit, "instances": len(lifted.instances),
              "fitted": len(curves), "types": {t: sum(c.type == t for c in curves) for t in CURVE_CLASS_IDS},
-             **info}
+             "skipped": skipped, **info}
     return FitResult(doc, {"lift": t_lift - t_start, "init": t_init - t_lift, "refine": t_end - t_init,
                            "total": t_end - t_start}, stats)
 

@@ -264,7 +264,9 @@ def _fit_ellipse_2d(uv: np.ndarray):
 
 def order_points(P: np.ndarray) -> np.ndarray:
     """Parameter in [0, 1] (N,) of each point along the diameter path of the Euclidean MST of (an
-    even subsample of at most ``_MAX_ORDER_POINTS`` of) the points."""
+    even subsample of at most ``_MAX_ORDER_POINTS`` of) the points; all 0 for fewer than 2 points."""
+    if len(P) < 2:
+        return np.zeros(len(P))
     P_all, P = P, _subsample(P, _MAX_ORDER_POINTS)
     D = squareform(pdist(P))
     T = minimum_spanning_tree(D)
@@ -366,7 +368,11 @@ def candidates(P: np.ndarray, unit: float, s: FitSettings, rng: np.random.Genera
 
     Classes are tried from the simplest (line, conics, Bezier chains of 1, 2, ... segments); once a
     candidate fits down to the noise floor no more complex one can beat it, so the rest are skipped.
+    Degenerate input gives no candidate rather than an error: no points, points all in one place
+    (a curve shorter than a footprint is no curve), collinear points for a conic.
     """
+    if len(P) == 0 or np.ptp(P, axis=0).max() < unit:
+        return []
     P = _subsample(P, _MAX_FIT_POINTS)
     n = len(P)
     thr = s.inlier_px * unit
@@ -376,7 +382,7 @@ def candidates(P: np.ndarray, unit: float, s: FitSettings, rng: np.random.Genera
     line_found = False
 
     def add(c: Curve | None, kind: str) -> None:
-        if c is None or (kind == "ellipse" and c.b < _MIN_ELLIPSE_RATIO * c.a):
+        if c is None or (kind == "ellipse" and c.b < _MIN_ELLIPSE_RATIO * c.a) or c.length() < unit:
             return
         # An open curve that never leaves its chord by more than the inlier distance is the line.
         if line_found and kind != "line" and not c.closed and _chord_deviation(c) <= thr:
@@ -395,7 +401,7 @@ def candidates(P: np.ndarray, unit: float, s: FitSettings, rng: np.random.Genera
         for c in fit_conics(P, unit, s, rng):
             add(c, "circle" if c.is_circle else "ellipse")
     if cls in (None, "bezier") and not at_floor():
-        dense = P[~sparse_outliers(P, unit)]
+        dense = P[~sparse_outliers(P, unit)]  # may be none: isolated points only
         t = order_points(dense)
         for S in range(1, s.max_bezier_segments + 1):
             add(fit_bezier(dense, unit, S, t), "bezier")
