@@ -57,7 +57,7 @@ def test_write_model_masks_files_counts_and_determinism(models):
         assert list(meta["visible"]) == [str(k) for k in sorted(int(k) for k in meta["visible"])]
         assert summary["per_view"][i] == {"index": i, "curves": len(uniq), "pixels": len(ids)}
     after = layout.read_json(d / "v002.view.json")
-    assert list(after)[:-1] == list(before) and list(after)[-1] == "visible"
+    assert list(after)[:-2] == list(before) and list(after)[-2:] == ["visible", "curve_stats"]
     assert all(after[k] == before[k] for k in before)
     first = _hashes(d)
     write_model_masks(d, CFG)  # again: same bytes, also for the rewritten view.json

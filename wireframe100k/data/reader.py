@@ -13,7 +13,9 @@ folder) and the member.
 
 Arrays of one view (``ViewData``): ``rgb`` (H, W, 3) uint8, ``depth`` (H, W) float32 metres (0 = no
 hit), ``fg`` (H, W) bool, ``yx`` (N, 2) uint16 curve pixels with ``ids`` (N,) uint16 curve ids,
-``visible`` {curve id: visible pixel count}, ``camera`` the view's ``cameras.Camera``.
+``visible`` {curve id: visible pixel count}, ``camera`` the view's ``cameras.Camera``,
+``curve_stats`` {curve id: {``in_frustum_m``, ``visible_m``, ``visible_fraction``, ``border_cut``,
+``pixels``, ``no_mask``}} for every curve of the model (empty for data written without them).
 """
 
 from __future__ import annotations
@@ -49,6 +51,7 @@ class ViewData:
     yx: np.ndarray
     ids: np.ndarray
     visible: dict[int, int]
+    curve_stats: dict[int, dict] = field(default_factory=dict)
 
 
 @dataclass
@@ -116,6 +119,15 @@ def _visible(d: dict) -> dict[int, int]:
     return {int(k): int(v) for k, v in d.get("visible", {}).items()}
 
 
+def _curve_stats(d: dict) -> dict[int, dict]:
+    """view.json ``curve_stats`` (columns) as {curve id: {column: value}}; {} where absent."""
+    cols = d.get("curve_stats") or {}
+    ids = cols.get("id", [])
+    if any(len(v) != len(ids) for v in cols.values()):
+        raise ValueError("curve_stats columns differ in length")
+    return {int(cid): {k: v[n] for k, v in cols.items() if k != "id"} for n, cid in enumerate(ids)}
+
+
 _IMAGES = {"rgb": ("rgb.png", lambda d: layout.decode_png(d, 3)),
            "depth": ("depth.exr", layout.decode_depth_exr),
            "fg": ("fg.png", lambda d: layout.decode_png(d, 1) > 127)}
@@ -137,7 +149,8 @@ def _decode_meta(dec: _Decoder, i: int) -> dict:
     yx, ids = dec.decode(layout.view_name(i, "curves.npz"), layout.decode_curve_pixels)
     if len(yx) and (int(yx[:, 0].max()) >= camera.height or int(yx[:, 1].max()) >= camera.width):
         raise dec.fail(layout.view_name(i, "curves.npz"), "curve pixel outside the image")
-    return dict(index=i, camera=camera, yx=yx, ids=ids, visible=_visible(meta))
+    stats = dec.decode(layout.view_name(i, "view.json"), lambda _: _curve_stats(meta))
+    return dict(index=i, camera=camera, yx=yx, ids=ids, visible=_visible(meta), curve_stats=stats)
 
 
 class LazyViewData:
@@ -147,8 +160,8 @@ class LazyViewData:
 
     def __init__(self, dec: _Decoder, meta: dict):
         self._dec = dec
-        self.index, self.camera, self.yx, self.ids, self.visible = (
-            meta["index"], meta["camera"], meta["yx"], meta["ids"], meta["visible"])
+        self.index, self.camera, self.yx, self.ids, self.visible, self.curve_stats = (
+            meta["index"], meta["camera"], meta["yx"], meta["ids"], meta["visible"], meta["curve_stats"])
 
     rgb = property(lambda self: _decode_image(self._dec, self.index, "rgb", self.camera))
     depth = property(lambda self: _decode_image(self._dec, self.index, "depth", self.camera))

@@ -58,12 +58,15 @@ def load_face_ids(model_dir, index: int) -> np.ndarray | None:
 
 
 def write_model_masks(model_dir, cfg: MaskConfig | None = None) -> dict:
-    """Write every view's ``vNNN.curves.npz`` and its ``visible`` counts in ``vNNN.view.json``.
+    """Write every view's ``vNNN.curves.npz`` and its ``visible`` counts and ``curve_stats`` in
+    ``vNNN.view.json``.
 
     ``visible`` maps str(curve id) to the curve's pixel count in that view, ids in increasing
-    order, for the curves kept (>= ``cfg.min_visible_px`` pixels); the other keys of view.json
-    keep their order. Returns a summary: ``model_id``, ``views``, ``curves`` (selected for masks),
-    ``pixels`` (all views), ``per_view`` [{``index``, ``curves``, ``pixels``}], ``seconds``.
+    order, for the curves kept (>= ``cfg.min_visible_px`` pixels); ``curve_stats`` holds, for
+    every curve of the model, its in-frustum and visible length, visible fraction, border cut and
+    why it has no mask (``masks.curve_stats``); the other keys of view.json keep their order.
+    Returns a summary: ``model_id``, ``views``, ``curves`` (selected for masks), ``pixels`` (all
+    views), ``per_view`` [{``index``, ``curves``, ``pixels``}], ``seconds``.
     Raises ``MaskError`` (naming the file) for a missing or malformed curves.json, view.json or
     depth map, a depth map whose size differs from its view.json, or a model without views.
     """
@@ -82,10 +85,12 @@ def write_model_masks(model_dir, cfg: MaskConfig | None = None) -> dict:
     for i in views:
         meta, camera, depth = load_view(d, i)
         face = load_face_ids(d, i)
-        vm = curve_masks(prepared, camera, depth, cfg, where=str(d / layout.view_name(i, "depth.exr")), face=face)
+        vm = curve_masks(prepared, camera, depth, cfg, where=str(d / layout.view_name(i, "depth.exr")), face=face,
+                         with_stats=True)
         layout.write_curve_pixels(d / layout.view_name(i, "curves.npz"), vm.yx, vm.ids)
-        out = {k: v for k, v in meta.items() if k != "visible"}
+        out = {k: v for k, v in meta.items() if k not in ("visible", "curve_stats")}
         out["visible"] = {str(k): int(vm.visible[k]) for k in sorted(vm.visible)}
+        out["curve_stats"] = vm.stats
         layout.write_json(d / layout.view_name(i, "view.json"), out)
         per_view.append({"index": i, "curves": len(vm.visible), "pixels": int(len(vm.ids))})
         total += len(vm.ids)

@@ -72,7 +72,8 @@ class ViewMasks:
     ``yx`` (N, 2) uint16 pixel rows/columns and ``ids`` (N,) uint16 curve ids, sorted by (id, y, x),
     a pixel shared by k curves appearing k times; ``visible`` {curve id: pixel count} for the curves
     kept in the view (count >= ``min_visible_px``); ``visible_fraction`` {curve id: visible share of
-    its length in the frustum} for every selected curve (0.0 when none of it is in the frustum).
+    its length in the frustum} for every selected curve (0.0 when none of it is in the frustum);
+    ``stats``: ``curve_stats`` of every curve of the model, or None.
     """
 
     yx: np.ndarray
@@ -81,6 +82,7 @@ class ViewMasks:
     visible_fraction: dict[int, float]
     width: int
     height: int
+    stats: dict | None = None
 
     def instance_masks(self) -> tuple[np.ndarray, np.ndarray]:
         """(ids (Q,) int64 sorted, masks (Q, H, W) bool), as ``layout.instance_masks``."""
@@ -335,13 +337,14 @@ def _stamp(uv: np.ndarray, owner: np.ndarray, radius: float, W: int, H: int) -> 
 
 
 def curve_masks(curves, camera: Camera, depth, cfg: MaskConfig | None = None,
-                where: str = "depth", face=None) -> ViewMasks:
+                where: str = "depth", face=None, with_stats: bool = False) -> ViewMasks:
     """Occlusion-aware curve pixels of one view (see the module docstring).
 
     ``curves``: a ``CurvesDocument``, a sequence of ``Curve`` (world frame, metres) or a
     ``PreparedCurves`` (faster when one model has many views); ``camera``: the view's ``Camera``;
     ``depth`` (H, W) camera z in metres, 0 where nothing was hit; ``cfg``: ``recipe.MaskConfig``;
-    ``face`` (H, W) B-rep face ids (-1 = none) for the topological test, or None.
+    ``face`` (H, W) B-rep face ids (-1 = none) for the topological test, or None;
+    ``with_stats``: also sample the curves not selected and fill ``ViewMasks.stats``.
     ``where`` names the depth map in errors. Raises ``MaskError`` on a depth or face map of the
     wrong size, NaN/negative depth, and on curve ids outside uint16.
     """
@@ -351,19 +354,25 @@ def curve_masks(curves, camera: Camera, depth, cfg: MaskConfig | None = None,
     W, H = test.W, test.H
     sel = prepared.subset(cfg.curves)
     ids = prepared.ids[sel]
-    if len(sel) == 0:
-        return ViewMasks(np.zeros((0, 2), np.uint16), np.zeros(0, np.uint16), {}, {}, W, H)
-    pts, owner, weight = prepared.sample(sel, test.sample_spacing(prepared, sel))
+    everything = np.arange(len(prepared)) if with_stats else sel
+    if len(everything) == 0:
+        return ViewMasks(np.zeros((0, 2), np.uint16), np.zeros(0, np.uint16), {}, {}, W, H,
+                         curve_stats(prepared, everything, *([np.zeros(0)] * 3), cfg) if with_stats else None)
+    pts, owner, weight = prepared.sample(everything, test.sample_spacing(prepared, everything))
     uv, z, inside = test.project(pts)
-    vis = test.visible(uv, z, inside, prepared.faces[sel][owner])
+    vis = test.visible(uv, z, inside, prepared.faces[everything][owner])
     # visible share of the in-frustum length (pieces differ in spacing: weigh samples by the
     # length they stand for; a zero-length curve, all weights 0, by its one sample)
-    weight = np.where(prepared.lengths[sel][owner] > 0, weight, 1.0)
-    l_in = np.bincount(owner, weights=weight * inside, minlength=len(sel))
-    l_vis = np.bincount(owner, weights=weight * vis, minlength=len(sel))
+    weight = np.where(prepared.lengths[everything][owner] > 0, weight, 1.0)
+    l_in = np.bincount(owner, weights=weight * inside, minlength=len(everything))
+    l_vis = np.bincount(owner, weights=weight * vis, minlength=len(everything))
     frac = np.where(l_in > 0, l_vis / np.where(l_in > 0, l_in, 1.0), 0.0)
 
-    keys = _stamp(uv[vis], owner[vis], cfg.width_px / 2.0, W, H)
+    # pixels of the selected curves only: ``row`` maps a sample's curve to its place in ``sel``
+    row = np.full(len(prepared), -1, dtype=np.int64)
+    row[sel] = np.arange(len(sel))
+    drawn = vis & (row[everything][owner] >= 0)
+    keys = _stamp(uv[drawn], row[everything][owner[drawn]], cfg.width_px / 2.0, W, H)
     k = keys // (H * W)
     counts = np.bincount(k, minlength=len(sel))
     keep = counts >= cfg.min_visible_px
@@ -372,6 +381,44 @@ def curve_masks(curves, camera: Camera, depth, cfg: MaskConfig | None = None,
     rem = keys - k * (H * W)
     yx = np.stack([rem // W, rem % W], axis=1).astype(np.uint16)
     visible = {int(ids[q]): int(counts[q]) for q in np.nonzero(keep & (counts > 0))[0]}
-    fractions = {int(ids[q]): float(frac[q]) for q in range(len(sel))}
+    at = np.searchsorted(everything, sel)  # each selected curve's place in ``everything``
+    fractions = {int(ids[q]): float(frac[at[q]]) for q in range(len(sel))}
+    stats = None
+    if with_stats:
+        pixels = np.zeros(len(prepared), dtype=np.int64)
+        pixels[sel] = counts
+        stats = curve_stats(prepared, everything, l_in, l_vis, pixels, cfg)
     return ViewMasks(yx=yx, ids=ids[k].astype(np.uint16), visible=visible,
-                     visible_fraction=fractions, width=W, height=H)
+                     visible_fraction=fractions, width=W, height=H, stats=stats)
+
+
+# Why a curve has no mask in a view (``curve_stats`` ``no_mask``).
+NO_MASK_REASONS = ("not_selected", "not_in_frustum", "occluded", "below_min_visible_px")
+
+
+def curve_stats(prepared: PreparedCurves, index: np.ndarray, l_in: np.ndarray, l_vis: np.ndarray,
+                pixels: np.ndarray, cfg: MaskConfig) -> dict:
+    """Per-view facts about every curve ``index`` (all of the model's), as JSON-able columns in id
+    order: ``id``; ``in_frustum_m`` and ``visible_m`` (metres of the curve in the frustum and
+    visible, from ``l_in``, ``l_vis``); ``visible_fraction`` (visible / in frustum, 0 where none is
+    in it); ``border_cut`` (part of the curve, not all, is in the frustum: the image border or the
+    camera plane cuts it); ``pixels`` (mask pixels drawn before ``min_visible_px``; 0 for curves not
+    selected); ``no_mask``: None where the curve has a mask in this view, else why not, one of
+    ``NO_MASK_REASONS``: not selected by ``masks.curves``, nothing in the frustum, nothing
+    visible, or fewer pixels than ``min_visible_px``."""
+    selected = np.zeros(len(prepared), dtype=bool)
+    selected[prepared.subset(cfg.curves)] = True
+    L = prepared.lengths[index]
+    frac = np.where(l_in > 0, l_vis / np.where(l_in > 0, l_in, 1.0), 0.0)
+    # sample weights add up to the length to rounding: "all of it" within 1e-9 of it
+    cut = (l_in > 0) & (l_in < L * (1 - 1e-9))
+    px = pixels[index]
+    reason = np.where(~selected[index], 0, np.where(l_in <= 0, 1, np.where(l_vis <= 0, 2,
+                      np.where(px < cfg.min_visible_px, 3, -1))))
+    return {"id": [int(i) for i in prepared.ids[index]],
+            "in_frustum_m": [round(float(x), 6) for x in l_in],
+            "visible_m": [round(float(x), 6) for x in l_vis],
+            "visible_fraction": [round(float(x), 4) for x in frac],
+            "border_cut": [bool(x) for x in cut],
+            "pixels": [int(x) for x in px],
+            "no_mask": [None if r < 0 else NO_MASK_REASONS[r] for r in reason]}
