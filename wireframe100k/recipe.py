@@ -186,6 +186,13 @@ class MaskConfig(_Section):
     qa_max_reprojection_px: float = Field(default=1.25, gt=0, description="label QA fails above this median "
                                           "distance of lifted mask pixels to their curve, in pixel footprints "
                                           "(z / f); about 0.42 * width_px by construction")
+    qa_reference_views: int = Field(default=3, ge=0, description="label QA: views per model checked against "
+                                    "exact ray casts of curve points on the mesh (evenly spaced; 0 = none)")
+    qa_max_hidden_drawn_share: float = Field(default=0.01, ge=0, le=1, description="label QA fails above this "
+                                             "share of the reference's visible length drawn where curves are "
+                                             "hidden")
+    qa_max_visible_undrawn_share: float = Field(default=0.01, ge=0, le=1, description="label QA fails above "
+                                                "this share of the reference's visible length left undrawn")
 
 
 class ShardConfig(_Section):

@@ -30,7 +30,7 @@ def test_smoke_build_has_every_model_and_verifies(smoke_split, smoke_manifest):
     with tarfile.open(smoke_split / "shard-000000.tar") as tar:
         names = tar.getnames()
     assert "proc-000100.curves.json" in names and "proc-000101.v003.curves.npz" in names
-    assert len(names) == 2 * (3 + 4 * 5)
+    assert len(names) == 2 * (3 + 4 * 6)  # per view: rgb, depth, fg, face ids, curves, view.json
     assert (smoke_split / "failures.jsonl").read_text() == ""
     v = cli("verify", smoke_split)
     assert "OK" in v.stdout.splitlines()[0]

@@ -15,7 +15,8 @@ Arrays of one view (``ViewData``): ``rgb`` (H, W, 3) uint8, ``depth`` (H, W) flo
 hit), ``fg`` (H, W) bool, ``yx`` (N, 2) uint16 curve pixels with ``ids`` (N,) uint16 curve ids,
 ``visible`` {curve id: visible pixel count}, ``camera`` the view's ``cameras.Camera``,
 ``curve_stats`` {curve id: {``in_frustum_m``, ``visible_m``, ``visible_fraction``, ``border_cut``,
-``pixels``, ``no_mask``}} for every curve of the model (empty for data written without them).
+``pixels``, ``no_mask``}} for every curve of the model (empty for data written without them),
+``face`` (H, W) int32 B-rep face ids (-1 = none) from ``vNNN.face.png``, None where the model has none.
 """
 
 from __future__ import annotations
@@ -52,6 +53,7 @@ class ViewData:
     ids: np.ndarray
     visible: dict[int, int]
     curve_stats: dict[int, dict] = field(default_factory=dict)
+    face: np.ndarray | None = None
 
 
 @dataclass
@@ -142,6 +144,18 @@ def _decode_image(dec: _Decoder, i: int, kind: str, camera: Camera) -> np.ndarra
     return arr
 
 
+def _decode_face(dec: _Decoder, i: int, camera: Camera) -> np.ndarray | None:
+    """View ``i``'s face ids, None where it has no ``face.png`` (an optional file)."""
+    name = layout.view_name(i, layout.FACE_SUFFIX)
+    if name not in dec.files:
+        return None
+    face = dec.decode(name, layout.decode_face_ids)
+    if face.shape != (camera.height, camera.width):
+        raise dec.fail(name, f"image is {face.shape[1]}x{face.shape[0]} but view.json says "
+                       f"{camera.width}x{camera.height}")
+    return face
+
+
 def _decode_meta(dec: _Decoder, i: int) -> dict:
     """The camera, curve pixels and visible counts of view ``i``, checked against each other."""
     meta = dec.decode(layout.view_name(i, "view.json"), json.loads)
@@ -164,6 +178,7 @@ class LazyViewData:
             meta["index"], meta["camera"], meta["yx"], meta["ids"], meta["visible"], meta["curve_stats"])
 
     rgb = property(lambda self: _decode_image(self._dec, self.index, "rgb", self.camera))
+    face = property(lambda self: _decode_face(self._dec, self.index, self.camera))
     depth = property(lambda self: _decode_image(self._dec, self.index, "depth", self.camera))
     fg = property(lambda self: _decode_image(self._dec, self.index, "fg", self.camera))
 
@@ -172,7 +187,8 @@ def decode_view(dec: _Decoder, i: int, lazy_images: bool = False) -> ViewData | 
     meta = _decode_meta(dec, i)
     if lazy_images:
         return LazyViewData(dec, meta)
-    return ViewData(**meta, **{k: _decode_image(dec, i, k, meta["camera"]) for k in _IMAGES})
+    return ViewData(**meta, **{k: _decode_image(dec, i, k, meta["camera"]) for k in _IMAGES},
+                    face=_decode_face(dec, i, meta["camera"]))
 
 
 _DECODED = {layout.CURVES_FILE, layout.SCENE_FILE}

@@ -8,6 +8,11 @@
   ``min_visible_px``, stale or foreign masks).
 - ``reprojection_error``: mask pixels lifted through the depth map, distance to their own curve.
 - single-view curves: curves visible in exactly one view, which cannot be associated across views.
+- against an independent reference (``raster.reference``: exact ray casts of curve points against
+  the model's mesh, on ``qa_reference_views`` evenly spaced views per model): ``hidden_drawn_share``
+  (mask length drawn where its curve is hidden) and ``visible_undrawn_share`` (visible curve length
+  without mask pixels), both of the reference's visible length. Neither uses the mask code's
+  sampling, visibility test, rendered depth or face ids, so a wrong mask cannot agree with itself.
 
 Discontinuities (``discontinuity_map``) are found on the depth map alone, so the check works on
 shards as well as on model folders: a depth jump between neighbours larger than ``qa_depth_jump``
@@ -148,20 +153,22 @@ def _polyline_distance(pts: np.ndarray, q: np.ndarray, tree) -> np.ndarray:
 
 
 def undrawn_length(prepared: PreparedCurves, camera: Camera, depth, yx, ids, cfg: MaskConfig,
-                   where: str = "depth") -> tuple[float, float]:
+                   where: str = "depth", face=None) -> tuple[float, float]:
     """(visible sharp-curve length with no pixel of its curve's mask in the 3 x 3 pixels around
     it, visible sharp-curve length), metres, by the same sampling and visibility test as
     ``curve_masks``. (The 3 x 3 block, not the nearest pixel: a band narrower than sqrt(2) px
     does not always hold the nearest pixel of each point of its curve.) Curves that
     ``curve_masks`` drops from the view by ``min_visible_px`` count in neither figure: leaving
-    them out is the recipe's choice, not a missing label."""
-    test = VisibilityTest(camera, depth, cfg, where)
+    them out is the recipe's choice, not a missing label. ``face``: the view's face ids, for the
+    same (topological) test as the masks where they have them. This is the masks' consistency with
+    themselves (stale or foreign masks); ``reference_figures`` is the independent check."""
+    test = VisibilityTest(camera, depth, cfg, where, face)
     sel = prepared.subset("sharp")
     if len(sel) == 0:
         return 0.0, 0.0
     pts, owner, weight = prepared.sample(sel, test.sample_spacing(prepared, sel))
     uv, z, inside = test.project(pts)
-    vis = test.visible(uv, z, inside)
+    vis = test.visible(uv, z, inside, prepared.faces[sel][owner])
     W, H = test.W, test.H
     counts = np.bincount(_stamp(uv[vis], owner[vis], cfg.width_px / 2.0, W, H) // (H * W),
                          minlength=len(sel))
@@ -186,14 +193,14 @@ def undrawn_length(prepared: PreparedCurves, camera: Camera, depth, yx, ids, cfg
 
 
 def qa_view(prepared: PreparedCurves, camera: Camera, depth, yx, ids, cfg: MaskConfig,
-            where: str = "depth") -> dict:
+            where: str = "depth", face=None) -> dict:
     """QA figures of one view (JSON-able): ``pixels``, ``curves``, ``discontinuity_share``,
     ``undrawn_m``, ``visible_m``, ``undrawn_share``, ``reprojection_median_px`` and
     ``reprojection_median_rel`` (see ``reprojection_error``)."""
     depth = np.asarray(depth, dtype=np.float32)
     disc = discontinuity_map(depth, camera, cfg.qa_depth_jump, cfg.qa_crease_deg)
     share, n = discontinuity_share(yx, disc, cfg.width_px)
-    undrawn, visible = undrawn_length(prepared, camera, depth, yx, ids, cfg, where)
+    undrawn, visible = undrawn_length(prepared, camera, depth, yx, ids, cfg, where, face)
     rep = reprojection_error(yx, ids, depth, camera, prepared)
     return {"pixels": n, "curves": int(len(np.unique(ids))), "discontinuity_share": share,
             "undrawn_m": undrawn, "visible_m": visible,
@@ -211,10 +218,64 @@ def _median(values) -> float | None:
     return float(np.median(known)) if known else None
 
 
-def _model_views(source):
-    """(model_id, curves document, iterator of (index, camera, depth, yx, ids))."""
+def _mesh(source):
+    """(vertices (V, 3), faces (F, 3)) of the model's mesh.ply, or None where it has none (or no
+    triangles: the loader's synthetic models)."""
+    import io
+
+    import trimesh
+
     if isinstance(source, (str, Path)):
-        from .files import load_curves, load_view
+        path = Path(source) / layout.MESH_FILE
+        data = path.read_bytes() if path.is_file() else None
+    else:
+        data = source.extra.get(layout.MESH_FILE)
+    if not data:
+        return None
+    try:
+        mesh = trimesh.load(io.BytesIO(data), file_type="ply", process=False, force="mesh")
+    except Exception:  # an empty or odd PLY: no reference for this model, the other figures stand
+        return None
+    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
+        return None
+    return np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int64)
+
+
+def reference_view_indices(indices: list[int], n: int) -> list[int]:
+    """``n`` evenly spaced view indices of ``indices`` (the first and last included), all if fewer."""
+    if n <= 0 or not indices:
+        return []
+    if len(indices) <= n:
+        return list(indices)
+    return [indices[int(round(k))] for k in np.linspace(0, len(indices) - 1, n)]
+
+
+def reference_figures(doc, mesh, views, cfg: MaskConfig) -> dict:
+    """Label errors of ``views`` [(index, camera, yx, ids)] against exact ray casts on ``mesh``
+    (``reference.view_label_errors``), summed: ``reference_views``, ``reference_visible_px``,
+    ``hidden_drawn_px``, ``visible_undrawn_px`` and the two shares of the visible length."""
+    from .reference import RayCaster, view_label_errors
+
+    prepared = prepare_curves(doc)
+    keep = {int(i) for i in prepared.ids[prepared.subset(cfg.curves)]}
+    curves = [c for c in doc.curves if c.id in keep]
+    tot = {"visible_px": 0.0, "hidden_drawn_px": 0.0, "undrawn_px": 0.0}
+    for _, camera, yx, ids in views:
+        e = view_label_errors(curves, camera, RayCaster(camera, *mesh), yx, ids, cfg.width_px,
+                              cfg.depth_tolerance_m, min_length_px=cfg.min_visible_px / cfg.width_px + 1.0)
+        for k in tot:
+            tot[k] += e[k]
+    vis = tot["visible_px"]
+    return {"reference_views": [int(v[0]) for v in views], "reference_visible_px": vis,
+            "hidden_drawn_px": tot["hidden_drawn_px"], "visible_undrawn_px": tot["undrawn_px"],
+            "hidden_drawn_share": tot["hidden_drawn_px"] / vis if vis > 0 else 0.0,
+            "visible_undrawn_share": tot["undrawn_px"] / vis if vis > 0 else 0.0}
+
+
+def _model_views(source):
+    """(model_id, curves document, iterator of (index, camera, depth, yx, ids, face ids or None))."""
+    if isinstance(source, (str, Path)):
+        from .files import load_curves, load_face_ids, load_view
 
         d = Path(source)
         doc = load_curves(d)
@@ -227,27 +288,35 @@ def _model_views(source):
                     yx, ids = layout.read_curve_pixels(npz)
                 except layout.LayoutError as e:
                     raise MaskError(str(e).removeprefix(f"{npz}: "), path=npz) from None
-                yield i, camera, depth, yx, ids
+                yield i, camera, depth, yx, ids, load_face_ids(d, i)
         return doc.model_id, doc, views()
     # a decoded model (``wireframe100k.data.ModelData``)
-    return source.model_id, source.curves, ((v.index, v.camera, v.depth, v.yx, v.ids) for v in source.views)
+    return source.model_id, source.curves, ((v.index, v.camera, v.depth, v.yx, v.ids, v.face)
+                                            for v in source.views)
 
 
 def qa_model(source, cfg: MaskConfig | None = None) -> dict:
     """QA figures of one model: a model folder (path) or a decoded ``ModelData``. JSON-able:
     ``model_id``, ``views``, ``pixels``, ``discontinuity_share`` (pixel-weighted), ``undrawn_share``
     (length-weighted), ``reprojection_median_px`` and ``_rel`` (medians of the views'),
-    ``single_view_curves`` (ids seen in exactly one view), ``curves_seen``, ``per_view`` (``qa_view``
+    ``single_view_curves`` (ids seen in exactly one view), ``curves_seen``, the reference figures
+    (``reference_figures``; shares None without a mesh), ``per_view`` (``qa_view``
     figures + ``index``), ``worst_views`` (lowest discontinuity share first)."""
     cfg = MaskConfig() if cfg is None else cfg
     model_id, doc, views = _model_views(source)
     prepared = prepare_curves(doc)
-    per_view, seen = [], {}
-    for i, camera, depth, yx, ids in views:
-        q = qa_view(prepared, camera, depth, yx, ids, cfg, where=f"{model_id} view {i}")
+    per_view, seen, kept = [], {}, []
+    for i, camera, depth, yx, ids, face in views:
+        q = qa_view(prepared, camera, depth, yx, ids, cfg, where=f"{model_id} view {i}", face=face)
         per_view.append({"index": int(i), **q})
+        kept.append((int(i), camera, yx, ids))
         for cid in np.unique(ids):
             seen[int(cid)] = seen.get(int(cid), 0) + 1
+    mesh = _mesh(source) if cfg.qa_reference_views > 0 else None
+    chosen = set(reference_view_indices([v[0] for v in kept], cfg.qa_reference_views))
+    ref = (reference_figures(doc, mesh, [v for v in kept if v[0] in chosen], cfg) if mesh is not None
+           else {"reference_views": [], "reference_visible_px": 0.0, "hidden_drawn_px": 0.0,
+                 "visible_undrawn_px": 0.0, "hidden_drawn_share": None, "visible_undrawn_share": None})
     px = sum(v["pixels"] for v in per_view)
     vis_m = sum(v["visible_m"] for v in per_view)
     worst = sorted(per_view, key=lambda v: (v["discontinuity_share"], -v["undrawn_share"]))[:_WORST]
@@ -259,6 +328,7 @@ def qa_model(source, cfg: MaskConfig | None = None) -> dict:
         **{k: _median([v[k] for v in per_view]) for k in ("reprojection_median_px", "reprojection_median_rel")},
         "single_view_curves": sorted(c for c, n in seen.items() if n == 1),
         "curves_seen": len(seen),
+        **ref,
         "per_view": per_view,
         "worst_views": [{"index": v["index"], "discontinuity_share": v["discontinuity_share"],
                          "undrawn_share": v["undrawn_share"]} for v in worst],
@@ -288,10 +358,13 @@ def summarize(models: Iterable[dict], cfg: MaskConfig | None = None) -> dict:
         **{k: _median([m[k] for m in models]) for k in ("reprojection_median_px", "reprojection_median_rel")},
         "single_view_curves": sum(len(m["single_view_curves"]) for m in models),
         "curves_seen": sum(m["curves_seen"] for m in models),
+        **_reference_summary(models),
         "worst_views": sorted(views, key=lambda v: (v["discontinuity_share"], -v["undrawn_share"]))[:_WORST],
         "thresholds": {"min_discontinuity_share": cfg.qa_min_discontinuity_share,
                        "max_undrawn_share": cfg.qa_max_undrawn_share,
-                       "max_reprojection_px": cfg.qa_max_reprojection_px},
+                       "max_reprojection_px": cfg.qa_max_reprojection_px,
+                       "max_hidden_drawn_share": cfg.qa_max_hidden_drawn_share,
+                       "max_visible_undrawn_share": cfg.qa_max_visible_undrawn_share},
     }
     problems = []
     if models and out["discontinuity_share"] < cfg.qa_min_discontinuity_share:
@@ -303,8 +376,24 @@ def summarize(models: Iterable[dict], cfg: MaskConfig | None = None) -> dict:
     if out["reprojection_median_px"] is not None and out["reprojection_median_px"] > cfg.qa_max_reprojection_px:
         problems.append(f"reprojection median {out['reprojection_median_px']:.3f} px > "
                         f"{cfg.qa_max_reprojection_px} px (mask pixels lifted off their curves)")
+    for key, what in (("hidden_drawn_share", "of the reference's visible length drawn where curves are hidden"),
+                      ("visible_undrawn_share", "of the reference's visible length undrawn")):
+        limit = getattr(cfg, f"qa_max_{key}")
+        if out[key] is not None and out[key] > limit:
+            problems.append(f"{key.replace('_', ' ')} {out[key]:.4f} > {limit} ({what}; exact ray casts)")
     out["problems"] = problems
     return out
+
+
+def _reference_summary(models: list[dict]) -> dict:
+    """Split figures against the reference: lengths summed over the models that have one."""
+    ref = [m for m in models if m.get("reference_views")]
+    vis = sum(m["reference_visible_px"] for m in ref)
+    hidden = sum(m["hidden_drawn_px"] for m in ref)
+    undrawn = sum(m["visible_undrawn_px"] for m in ref)
+    return {"reference_models": len(ref), "reference_visible_px": vis,
+            "hidden_drawn_share": hidden / vis if vis > 0 else None,
+            "visible_undrawn_share": undrawn / vis if vis > 0 else None}
 
 
 def format_figure(x: float | None, digits: int) -> str:
@@ -325,7 +414,11 @@ def format_summary(summary: dict) -> str:
              f"<= {s['thresholds']['max_reprojection_px']}",
              f"  {'reprojection median / object size':<34}{format_figure(s['reprojection_median_rel'], 5)}",
              f"  {'curves seen in exactly one view':<34}{s['single_view_curves']:>10d}  "
-             f"(of {s['curves_seen']} model-curves seen)"]
+             f"(of {s['curves_seen']} model-curves seen)",
+             f"  {'drawn but hidden (exact rays)':<34}{format_figure(s['hidden_drawn_share'], 4)}  "
+             f"<= {s['thresholds']['max_hidden_drawn_share']}",
+             f"  {'visible but undrawn (exact rays)':<34}{format_figure(s['visible_undrawn_share'], 4)}  "
+             f"<= {s['thresholds']['max_visible_undrawn_share']}  ({s['reference_models']} model(s))"]
     if s["worst_views"]:
         lines.append("  worst views (model, view: discontinuity share, undrawn share):")
         for v in s["worst_views"]:
