@@ -16,5 +16,6 @@ render:
 masks:
   width_px: 1.0
   min_visible_px: 2
+  qa_max_visible_undrawn_share: 0.05  # at 64 px a pixel is 4 % of the part: measured 3.1 %
 shards:
   models_per_shard: 2

@@ -21,7 +21,9 @@ Pipeline for one view (all curves at once, numpy):
    with all four corners on that surface, fails. See docs/masks.md for the measurements.
    **Topological test**, where the view has B-rep face ids (``vNNN.face.png``) and the curve knows
    its faces (``curves.json`` ``faces``): the sample is visible when one of the 4 pixel centres
-   around it sees one of the curve's own faces, hidden when they see other faces only. A curve is
+   around it sees one of the curve's own faces (unless the nearest of them sees another face
+   nearer than z - tol: the curve runs behind it, beside a sub-pixel strip of its own face), hidden
+   when they see other faces only. A curve is
    an edge of its faces, so where the pixels around it see other faces only it is behind them,
    whatever its distance from their outline and however thin they are (the depth test lets a
    curve within about a pixel behind an outline, or within tol behind a surface, through). Where
@@ -262,6 +264,7 @@ class VisibilityTest:
         self.tol_px = float(cfg.depth_tolerance_px)
         # face ids padded by two pixels of "no face": the 4 x 4 block around any in-frustum sample
         self.face = None if face is None else np.pad(check_face_ids(face, camera, where), 2, constant_values=-1)
+        self.near_depth = None if face is None else np.pad(far, 2, constant_values=np.inf)  # same padding
 
     def project(self, points) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """uv (N, 2) pixels, camera z (N,), and in-frustum flags (N,) of world points (N, 3)."""
@@ -295,11 +298,19 @@ class VisibilityTest:
         is_own = (block[..., None] == faces[:, None, None, :]).any(axis=3)
         cell_own, cell_any = is_own[:, 1:3, 1:3].any(axis=(1, 2)), (block[:, 1:3, 1:3] >= 0).any(axis=(1, 2))
         wide_own, wide_any = is_own.any(axis=(1, 2)), (block >= 0).any(axis=(1, 2))
-        # own face in the cell: visible; other faces only: hidden; no face in the cell (a sub-pixel
-        # sliver of the object, or none): the same question on the 4 x 4 block, then the depth test
+        # the pixel centre nearest the sample (a corner of the cell) sees another face, nearer than
+        # z - tol: the sample is behind it, even where a sub-pixel strip of its own face shows in
+        # the cell (a narrow chamfer whose far edge runs behind the face in front of it)
+        ni = np.rint(np.where(inside, uv[:, 0], 0.0)).astype(np.int64) + 2
+        nj = np.rint(np.where(inside, uv[:, 1], 0.0)).astype(np.int64) + 2
+        nearest = self.face[nj, ni]
+        behind = (nearest >= 0) & ~(nearest[:, None] == faces).any(axis=1) & (self.near_depth[nj, ni] < z - tol)
+        # own face in the cell: visible (unless behind); other faces only: hidden; no face in the
+        # cell (a sub-pixel sliver of the object, or none): the same question on the 4 x 4 block,
+        # then the depth test
         off = ~cell_any & np.where(wide_any, wide_own, depth_ok)
         topological = (faces >= 0).any(axis=1)
-        return inside & np.where(topological, cell_own | off, depth_ok)
+        return inside & np.where(topological, (cell_own & ~behind) | off, depth_ok)
 
     def sample_spacing(self, prepared: PreparedCurves, index: np.ndarray) -> np.ndarray:
         """World spacing (C, ``_PIECES``) on equal-length pieces of curves ``index`` that keeps
