@@ -30,6 +30,8 @@ MODEL_FILES = (CURVES_FILE, SCENE_FILE, MESH_FILE)
 # Per-view B-rep face ids: written only for models whose mesh.ply has a per-triangle face id
 # (B-rep sources), so not one of the VIEW_SUFFIXES every view must have.
 FACE_SUFFIX = "face.png"
+# Per-view visible curve pieces as 2D polylines (written by the masks stage since issue 18).
+CURVES2D_SUFFIX = "curves2d.npz"
 # The mesh.ply face property holding each triangle's B-rep face index.
 MESH_FACE_ID = "face_id"
 # Largest face index a 16-bit face.png holds (it stores face + 1, 0 = no face).
@@ -237,6 +239,46 @@ def decode_face_ids(data: bytes) -> np.ndarray:
     return img.astype(np.int32) - 1
 
 
+def _deterministic_npz(arrays: dict) -> bytes:
+    buf = io.BytesIO()
+    # np.savez stamps the current time into the zip; fixed ZipInfo dates keep the bytes stable.
+    with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED) as z:
+        for name, arr in arrays.items():
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = zipfile.ZIP_DEFLATED
+            a = io.BytesIO()
+            np.lib.format.write_array(a, np.ascontiguousarray(arr), allow_pickle=False)
+            z.writestr(info, a.getvalue())
+    return buf.getvalue()
+
+
+def encode_curves2d(ids: np.ndarray, offsets: np.ndarray, uv: np.ndarray) -> bytes:
+    """Deterministic NPZ bytes of a view's visible curve pieces as 2D polylines: ``id`` (P,) uint16
+    (the curve of each piece, pieces in order of id, then along the curve), ``offsets`` (P + 1,)
+    int64 (piece k is ``uv[offsets[k]:offsets[k + 1]]``), ``uv`` (M, 2) float32 pixel coordinates
+    (x, y; pixel centres at integers)."""
+    ids = np.asarray(ids).astype(np.uint16).reshape(-1)
+    offsets = np.asarray(offsets).astype(np.int64).reshape(-1)
+    uv = np.asarray(uv).astype(np.float32).reshape(-1, 2)
+    if len(offsets) != len(ids) + 1 or offsets[0] != 0 or offsets[-1] != len(uv) or np.any(np.diff(offsets) < 2):
+        raise LayoutError("curves2d: offsets must run from 0 to len(uv), 2 or more points a piece")
+    return _deterministic_npz({"id": ids, "offsets": offsets, "uv": uv})
+
+
+def decode_curves2d(data: bytes) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(``id`` (P,) uint16, ``offsets`` (P + 1,) int64, ``uv`` (M, 2) float32) from NPZ bytes."""
+    try:
+        with zipfile.ZipFile(io.BytesIO(data)) as z:
+            ids, offsets, uv = (np.lib.format.read_array(io.BytesIO(z.read(f"{k}.npy")), allow_pickle=False)
+                                for k in ("id", "offsets", "uv"))
+    except Exception as e:
+        raise LayoutError(f"not a readable curves2d.npz ({e})") from None
+    if uv.ndim != 2 or uv.shape[1:] != (2,) or offsets.shape != (len(ids) + 1,) or \
+            (len(offsets) and (offsets[0] != 0 or offsets[-1] != len(uv))):
+        raise LayoutError(f"curves2d.npz arrays have shapes id {ids.shape}, offsets {offsets.shape}, uv {uv.shape}")
+    return ids, offsets, uv
+
+
 def encode_json(obj) -> bytes:
     """Canonical JSON bytes (indented, key order as given, trailing newline)."""
     return (json.dumps(obj, indent=1) + "\n").encode()
@@ -259,6 +301,10 @@ def write_depth(path, depth: np.ndarray) -> None:
 
 def write_face_ids(path, face: np.ndarray) -> None:
     atomic_write(path, encode_face_ids(face))
+
+
+def write_curves2d(path, ids, offsets, uv) -> None:
+    atomic_write(path, encode_curves2d(ids, offsets, uv))
 
 
 def write_curve_pixels(path, yx, ids) -> None:
@@ -291,6 +337,10 @@ def read_depth(path) -> np.ndarray:
 
 def read_face_ids(path) -> np.ndarray:
     return _with_path(path, decode_face_ids)
+
+
+def read_curves2d(path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    return _with_path(path, decode_curves2d)
 
 
 def read_curve_pixels(path) -> tuple[np.ndarray, np.ndarray]:

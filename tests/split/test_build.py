@@ -30,7 +30,7 @@ def test_smoke_build_has_every_model_and_verifies(smoke_split, smoke_manifest):
     with tarfile.open(smoke_split / "shard-000000.tar") as tar:
         names = tar.getnames()
     assert "proc-000100.curves.json" in names and "proc-000101.v003.curves.npz" in names
-    assert len(names) == 2 * (3 + 4 * 6)  # per view: rgb, depth, fg, face ids, curves, view.json
+    assert len(names) == 2 * (3 + 4 * 7)  # per view: rgb, depth, fg, face ids, curves, curves2d, view.json
     assert (smoke_split / "failures.jsonl").read_text() == ""
     v = cli("verify", smoke_split)
     assert "OK" in v.stdout.splitlines()[0]
@@ -159,7 +159,8 @@ def test_render_command_writes_the_whole_model_layout(tmp_path):
     assert "proc-000005: 3 views" in p.stdout
     names = sorted(x.name for x in out.iterdir())
     expected = ["curves.json", "mesh.ply", "scene.json"] + [
-        f"v{i:03d}.{s}" for i in range(3) for s in ("curves.npz", "depth.exr", "fg.png", "rgb.png", "view.json")]
+        f"v{i:03d}.{s}" for i in range(3)
+        for s in ("curves.npz", "curves2d.npz", "depth.exr", "face.png", "fg.png", "rgb.png", "view.json")]
     assert names == sorted(expected)
     view = json.loads((out / "v001.view.json").read_text())
     assert (view["width"], view["height"]) == (48, 40) and sum(view["visible"].values()) > 0

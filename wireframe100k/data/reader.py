@@ -16,7 +16,9 @@ hit), ``fg`` (H, W) bool, ``yx`` (N, 2) uint16 curve pixels with ``ids`` (N,) ui
 ``visible`` {curve id: visible pixel count}, ``camera`` the view's ``cameras.Camera``,
 ``curve_stats`` {curve id: {``in_frustum_m``, ``visible_m``, ``visible_fraction``, ``border_cut``,
 ``pixels``, ``no_mask``}} for every curve of the model (empty for data written without them),
-``face`` (H, W) int32 B-rep face ids (-1 = none) from ``vNNN.face.png``, None where the model has none.
+``face`` (H, W) int32 B-rep face ids (-1 = none) from ``vNNN.face.png``, None where the model has none,
+``curves2d`` {curve id: [polyline (n, 2) float32 pixel x, y, ...]}: the visible pieces of each curve
+of the masks from ``vNNN.curves2d.npz``, None for data written without them.
 """
 
 from __future__ import annotations
@@ -54,6 +56,7 @@ class ViewData:
     visible: dict[int, int]
     curve_stats: dict[int, dict] = field(default_factory=dict)
     face: np.ndarray | None = None
+    curves2d: dict[int, list[np.ndarray]] | None = None
 
 
 @dataclass
@@ -164,7 +167,17 @@ def _decode_meta(dec: _Decoder, i: int) -> dict:
     if len(yx) and (int(yx[:, 0].max()) >= camera.height or int(yx[:, 1].max()) >= camera.width):
         raise dec.fail(layout.view_name(i, "curves.npz"), "curve pixel outside the image")
     stats = dec.decode(layout.view_name(i, "view.json"), lambda _: _curve_stats(meta))
-    return dict(index=i, camera=camera, yx=yx, ids=ids, visible=_visible(meta), curve_stats=stats)
+    name = layout.view_name(i, layout.CURVES2D_SUFFIX)
+    curves2d = dec.decode(name, lambda d: _pieces(*layout.decode_curves2d(d))) if name in dec.files else None
+    return dict(index=i, camera=camera, yx=yx, ids=ids, visible=_visible(meta), curve_stats=stats,
+                curves2d=curves2d)
+
+
+def _pieces(ids, offsets, uv) -> dict[int, list[np.ndarray]]:
+    out: dict[int, list[np.ndarray]] = {}
+    for k, cid in enumerate(ids):
+        out.setdefault(int(cid), []).append(uv[offsets[k]:offsets[k + 1]])
+    return out
 
 
 class LazyViewData:
@@ -174,8 +187,9 @@ class LazyViewData:
 
     def __init__(self, dec: _Decoder, meta: dict):
         self._dec = dec
-        self.index, self.camera, self.yx, self.ids, self.visible, self.curve_stats = (
-            meta["index"], meta["camera"], meta["yx"], meta["ids"], meta["visible"], meta["curve_stats"])
+        self.index, self.camera, self.yx, self.ids, self.visible, self.curve_stats, self.curves2d = (
+            meta["index"], meta["camera"], meta["yx"], meta["ids"], meta["visible"], meta["curve_stats"],
+            meta["curves2d"])
 
     rgb = property(lambda self: _decode_image(self._dec, self.index, "rgb", self.camera))
     face = property(lambda self: _decode_face(self._dec, self.index, self.camera))

@@ -58,8 +58,8 @@ def load_face_ids(model_dir, index: int) -> np.ndarray | None:
 
 
 def write_model_masks(model_dir, cfg: MaskConfig | None = None) -> dict:
-    """Write every view's ``vNNN.curves.npz`` and its ``visible`` counts and ``curve_stats`` in
-    ``vNNN.view.json``.
+    """Write every view's ``vNNN.curves.npz``, ``vNNN.curves2d.npz`` (the visible pieces as 2D
+    polylines) and its ``visible`` counts and ``curve_stats`` in ``vNNN.view.json``.
 
     ``visible`` maps str(curve id) to the curve's pixel count in that view, ids in increasing
     order, for the curves kept (>= ``cfg.min_visible_px`` pixels); ``curve_stats`` holds, for
@@ -88,6 +88,7 @@ def write_model_masks(model_dir, cfg: MaskConfig | None = None) -> dict:
         vm = curve_masks(prepared, camera, depth, cfg, where=str(d / layout.view_name(i, "depth.exr")), face=face,
                          with_stats=True)
         layout.write_curve_pixels(d / layout.view_name(i, "curves.npz"), vm.yx, vm.ids)
+        layout.write_curves2d(d / layout.view_name(i, layout.CURVES2D_SUFFIX), *vm.polylines)
         out = {k: v for k, v in meta.items() if k not in ("visible", "curve_stats")}
         out["visible"] = {str(k): int(vm.visible[k]) for k in sorted(vm.visible)}
         out["curve_stats"] = vm.stats

@@ -75,7 +75,9 @@ class ViewMasks:
     a pixel shared by k curves appearing k times; ``visible`` {curve id: pixel count} for the curves
     kept in the view (count >= ``min_visible_px``); ``visible_fraction`` {curve id: visible share of
     its length in the frustum} for every selected curve (0.0 when none of it is in the frustum);
-    ``stats``: ``curve_stats`` of every curve of the model, or None.
+    ``stats``: ``curve_stats`` of every curve of the model, or None; ``polylines``: the visible
+    pieces of the kept curves as 2D polylines (``visible_polylines``: ids (P,), offsets (P + 1,),
+    uv (M, 2) float32), or None.
     """
 
     yx: np.ndarray
@@ -85,6 +87,7 @@ class ViewMasks:
     width: int
     height: int
     stats: dict | None = None
+    polylines: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     def instance_masks(self) -> tuple[np.ndarray, np.ndarray]:
         """(ids (Q,) int64 sorted, masks (Q, H, W) bool), as ``layout.instance_masks``."""
@@ -355,7 +358,8 @@ def curve_masks(curves, camera: Camera, depth, cfg: MaskConfig | None = None,
     ``PreparedCurves`` (faster when one model has many views); ``camera``: the view's ``Camera``;
     ``depth`` (H, W) camera z in metres, 0 where nothing was hit; ``cfg``: ``recipe.MaskConfig``;
     ``face`` (H, W) B-rep face ids (-1 = none) for the topological test, or None;
-    ``with_stats``: also sample the curves not selected and fill ``ViewMasks.stats``.
+    ``with_stats``: also sample the curves not selected and fill ``ViewMasks.stats`` and
+    ``ViewMasks.polylines``.
     ``where`` names the depth map in errors. Raises ``MaskError`` on a depth or face map of the
     wrong size, NaN/negative depth, and on curve ids outside uint16.
     """
@@ -399,8 +403,45 @@ def curve_masks(curves, camera: Camera, depth, cfg: MaskConfig | None = None,
         pixels = np.zeros(len(prepared), dtype=np.int64)
         pixels[sel] = counts
         stats = curve_stats(prepared, everything, l_in, l_vis, pixels, cfg)
+    polylines = None
+    if with_stats:
+        kept_curve = np.zeros(len(prepared), dtype=bool)
+        kept_curve[sel[keep & (counts > 0)]] = True
+        mine = kept_curve[everything][owner]
+        polylines = visible_polylines(uv[mine], prepared.ids[everything][owner[mine]], vis[mine])
     return ViewMasks(yx=yx, ids=ids[k].astype(np.uint16), visible=visible,
-                     visible_fraction=fractions, width=W, height=H, stats=stats)
+                     visible_fraction=fractions, width=W, height=H, stats=stats, polylines=polylines)
+
+
+# Douglas-Peucker tolerance of the 2D polylines, pixels: far below the 0.225 px^2 / width error of
+# the masks' own stamp, so the masks are the polylines' band to within it.
+POLYLINE_TOLERANCE_PX = 0.02
+
+
+def visible_polylines(uv: np.ndarray, curve_id: np.ndarray, visible: np.ndarray):
+    """The visible pieces of curves as 2D polylines, from their samples in order along each curve:
+    ``uv`` (N, 2) pixels, ``curve_id`` (N,) (each curve's samples contiguous), ``visible`` (N,).
+    A piece is a run of consecutive visible samples, simplified to ``POLYLINE_TOLERANCE_PX`` (a
+    lone visible sample is a piece of two equal points: a dot). Returns (ids (P,) int64, offsets
+    (P + 1,) int64, uv (M, 2) float32)."""
+    import cv2
+
+    n = len(uv)
+    start = np.ones(n, dtype=bool)
+    start[1:] = (curve_id[1:] != curve_id[:-1]) | ~visible[:-1]
+    run = np.cumsum(start) - 1
+    ids, offsets, pts = [], [0], []
+    for r in np.unique(run[visible]) if n else []:
+        sel = np.nonzero((run == r) & visible)[0]
+        line = uv[sel].astype(np.float32)
+        simple = cv2.approxPolyDP(line.reshape(-1, 1, 2), POLYLINE_TOLERANCE_PX, False).reshape(-1, 2)
+        if len(simple) < 2:  # one visible sample (a dot, in the mask too), or a piece folding onto itself
+            simple = line[[0, -1]]
+        ids.append(int(curve_id[sel[0]]))
+        pts.append(simple)
+        offsets.append(offsets[-1] + len(simple))
+    return (np.array(ids, dtype=np.int64), np.array(offsets, dtype=np.int64),
+            np.concatenate(pts).astype(np.float32) if pts else np.zeros((0, 2), np.float32))
 
 
 # Why a curve has no mask in a view (``curve_stats`` ``no_mask``).

@@ -1,5 +1,6 @@
 """Contact sheet of one model: every view's RGB with its curve masks overlaid (one colour per curve
-id, the same in every view), beside a 3D plot of the model's curves coloured by type."""
+id, the same in every view) and their 2D polylines as white lines where the view has them, beside a
+3D plot of the model's curves coloured by type."""
 
 from __future__ import annotations
 
@@ -34,15 +35,28 @@ def overlay(rgb: np.ndarray, yx: np.ndarray, ids: np.ndarray, dim: float = 0.55)
     return out
 
 
-def _thumb(img: np.ndarray, size: int, label: str) -> np.ndarray:
+def _thumb(img: np.ndarray, size: int, label: str, curves2d=None) -> np.ndarray:
     h, w = img.shape[:2]
     s = size / max(h, w)
     t = cv2.resize(img, (max(1, round(w * s)), max(1, round(h * s))),
                    interpolation=cv2.INTER_AREA if s < 1 else cv2.INTER_NEAREST)
     canvas = np.full((size, size, 3), 24, np.uint8)
     canvas[:t.shape[0], :t.shape[1]] = t
+    if curves2d:
+        draw_polylines(canvas, curves2d, s)
     cv2.putText(canvas, label, (4, 14), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255), 1, cv2.LINE_AA)
     return canvas
+
+
+def draw_polylines(canvas: np.ndarray, curves2d: dict, scale: float) -> None:
+    """Draw the 2D curve polylines ({id: [(n, 2) pixel x, y]}) of a view on ``canvas`` (its
+    image scaled by ``scale``), 1 px white anti-aliased lines at subpixel precision (pixel centres
+    at integers, as the polylines)."""
+    shift = 4  # cv2 fixed point: 1/16 px
+    for pieces in curves2d.values():
+        for p in pieces:
+            q = np.round(((np.asarray(p, np.float64) + 0.5) * scale - 0.5) * (1 << shift)).astype(np.int32)
+            cv2.polylines(canvas, [q.reshape(-1, 1, 2)], False, (255, 255, 255), 1, cv2.LINE_AA, shift)
 
 
 def view_grid(model, thumb: int = 256, cols: int | None = None) -> np.ndarray:
@@ -54,7 +68,7 @@ def view_grid(model, thumb: int = 256, cols: int | None = None) -> np.ndarray:
     for k, v in enumerate(model.views):
         label = f"v{v.index:03d}  {len(np.unique(v.ids))} curves"
         r, c = divmod(k, cols)
-        tile = _thumb(overlay(v.rgb, v.yx, v.ids), thumb, label)
+        tile = _thumb(overlay(v.rgb, v.yx, v.ids), thumb, label, v.curves2d)
         grid[r * thumb:(r + 1) * thumb, c * thumb:(c + 1) * thumb] = tile
     return grid
 

@@ -140,7 +140,7 @@ def verify_split(url: str, qa: bool = True) -> dict:
     if qa:
         from ..raster.qa import summarize
 
-        report["qa"] = summarize(qa_models)
+        report["qa"] = summarize(qa_models, qa_cfg)  # the recipe's thresholds, not the defaults
         for problem in report["qa"].get("problems", []):
             errors.append(f"label QA: {problem}")
     report["ok"] = not errors
