@@ -3,6 +3,7 @@ its visibility equals brute-force ray casting, a correct model passes, and a pla
 (the masks of view k computed from view k+1's depth) fails."""
 
 import numpy as np
+import pytest
 
 from wireframe100k import layout
 from wireframe100k.raster import curve_masks, scenes, write_model_masks
@@ -67,3 +68,21 @@ def test_models_without_a_mesh_get_no_reference(tmp_path):
     assert q["reference_views"] == [] and q["hidden_drawn_share"] is None
     s = summarize([q], CFG)
     assert s["reference_models"] == 0 and s["hidden_drawn_share"] is None and s["problems"] == []
+
+
+def test_qa_reports_the_share_of_pixels_on_near_threshold_curves(tmp_path):
+    from wireframe100k.curves import CurvesDocument
+    from wireframe100k.raster.qa import NEAR_THRESHOLD_DEG
+
+    d, curves = _model(tmp_path)
+    doc = CurvesDocument.load(d / layout.CURVES_FILE)
+    doc.sharp_angle_deg = 10.0
+    doc.sharpness = {c.id: {"test": "dihedral", "dihedral_deg": (90.0, 90.0, 90.0)} for c in curves}
+    doc.sharpness[4] = {"test": "dihedral", "dihedral_deg": (8.0, 9.0, 10.0 + NEAR_THRESHOLD_DEG - 1)}
+    doc.save(d / layout.CURVES_FILE)
+    q = qa_model(d, CFG)
+    pixels = sum(int((layout.read_curve_pixels(d / layout.view_name(i, "curves.npz"))[1] == 4).sum())
+                 for i in range(4))
+    assert q["near_threshold_curves"] == [4] and q["near_threshold_pixels"] == pixels > 0
+    s = summarize([q], CFG)
+    assert s["near_threshold_share"] == pytest.approx(pixels / q["pixels"])

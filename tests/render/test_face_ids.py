@@ -96,3 +96,20 @@ def test_curve_faces_field_is_optional_and_validated():
     d["curves"][1]["faces"] = [2, -1]
     with pytest.raises(CurveSchemaError, match=r"curve #1 \(id 4\): field 'faces'"):
         CurvesDocument.from_dict(d)
+
+
+def test_sharpness_is_auditable(part):
+    d, model = part
+    doc = CurvesDocument.load(d / layout.CURVES_FILE)
+    assert doc.sharp_source == "geometry" and doc.sharp_angle_deg == CadConfig().sharp_angle_deg
+    assert set(doc.sharpness) == {c.id for c in doc.curves}
+    for c in doc.curves:
+        sh = doc.sharpness[c.id]
+        if sh["test"] == "dihedral":
+            lo, med, hi = sh["dihedral_deg"]
+            assert 0 <= lo <= med <= hi <= 180
+            assert c.sharp == (hi > doc.sharp_angle_deg), c.id  # the flag is what the test says
+        else:
+            assert sh["dihedral_deg"] is None and c.sharp == (sh["test"] == "boundary")
+    angles = [doc.sharpness[c.id]["dihedral_deg"][1] for c in doc.curves if c.type == "line"]
+    assert max(angles) == pytest.approx(90.0, abs=1e-6)  # a prismatic part's straight edges: right angles

@@ -10,7 +10,8 @@ Everything here is in the CAD frame (the STEP file's units, usually mm). The cal
 - ``edge_flags(shape, edges, sharp_angle_deg)`` -> (sharp, seam) per edge, from the faces around it;
 - ``triangulate(shape, linear, angular)`` -> vertices, faces, vertex normals, outward-facing, and
   the B-rep face index of each triangle (``TopExp.MapShapes(shape, TopAbs_FACE)`` order, 0-based);
-- ``edge_faces(shape, edges)`` -> the B-rep face indices (same order) each edge bounds.
+- ``edge_faces(shape, edges)`` -> the B-rep face indices (same order) each edge bounds;
+- ``edge_dihedrals(shape, edges)`` -> the dihedral angle along each edge (min, median, max).
 
 Curve direction follows the edge's underlying 3D curve and its parameter range
 (``BRepAdaptor_Curve.FirstParameter .. LastParameter``), not the edge's orientation in one face:
@@ -294,6 +295,48 @@ def edge_flags(shape, edges, sharp_angle_deg: float) -> list[tuple[bool, bool]]:
         else:
             sharp = _max_dihedral(sides, BRepAdaptor_Curve(edge)) > sharp_angle_deg
         out.append((sharp, seam))
+    return out
+
+
+def edge_dihedrals(shape, edges) -> list[tuple[str, tuple[float, float, float] | None]]:
+    """How each ``(id, edge)`` of ``edges`` can be judged sharp, and the dihedral angle along it:
+    ("dihedral", (min, median, max) degrees) over the samples where ``edge_flags`` measures it (the
+    largest angle between the outward normals of its sides at each sample; a seam compares its
+    face with itself), ("boundary", None) for an edge bounding a single face (an open shell's
+    border, sharp by definition), ("free", None) for an edge on no face."""
+    ancestors = TopTools_IndexedDataMapOfShapeListOfShape()
+    TopExp.MapShapesAndAncestors_s(shape, TopAbs_EDGE, TopAbs_FACE, ancestors)
+    out = []
+    for _, edge in edges:
+        faces = []
+        if ancestors.Contains(edge):
+            for f in ancestors.FindFromKey(edge):
+                if not any(f.IsSame(g) for g in faces):
+                    faces.append(f)
+        faces = [TopoDS.Face_s(f) for f in faces]
+        seam_faces = [f for f in faces if BRep_Tool.IsClosed_s(edge, f)]
+        sides = [_FaceSide(edge, f) for f in faces]
+        flipped = TopoDS.Edge_s(edge.Reversed())
+        sides += [_FaceSide(flipped, f) for f in seam_faces]
+        if not sides:
+            out.append(("free", None))
+            continue
+        if len(sides) == 1:
+            out.append(("boundary", None))
+            continue
+        adaptor = BRepAdaptor_Curve(edge)
+        u0, u1 = adaptor.FirstParameter(), adaptor.LastParameter()
+        angles = []
+        for f in _DIHEDRAL_SAMPLES:
+            u = u0 + f * (u1 - u0)
+            point = adaptor.Value(u)
+            normals = [n for n in (sd.normal(u, point) for sd in sides) if n is not None]
+            pairs = [math.degrees(math.acos(float(np.clip(a @ b, -1.0, 1.0))))
+                     for i, a in enumerate(normals) for b in normals[i + 1:]]
+            if pairs:
+                angles.append(max(pairs))
+        stats = (float(min(angles)), float(np.median(angles)), float(max(angles))) if angles else (0.0, 0.0, 0.0)
+        out.append(("dihedral", stats))
     return out
 
 

@@ -119,6 +119,8 @@ def _load_step(spec: ModelSpec, step_path: Path, cad: CadConfig, clock: _Clock, 
     curves = [c for c, k in zip(curves, keep) if k]
     flags = brep.edge_flags(shape, edges, cad.sharp_angle_deg)
     faces = {c.id: f for c, f in zip(curves, brep.edge_faces(shape, edges))}
+    sharpness = {c.id: {"test": test, "dihedral_deg": angles}
+                 for c, (test, angles) in zip(curves, brep.edge_dihedrals(shape, edges))}
     sharp = _abc_sharp(spec, shape, edges, cad, brep)
     sharp_source = "geometry"
     if sharp is not None:
@@ -129,7 +131,8 @@ def _load_step(spec: ModelSpec, step_path: Path, cad: CadConfig, clock: _Clock, 
     world = [replace(c.transformed(norm.scale, None, norm.t), sharp=s, seam=seam)
              for c, (s, seam) in zip(curves, flags)]
     doc = CurvesDocument(model_id=spec.model_id, curves=world, source=source,
-                         normalization=norm.to_dict(), sharp_source=sharp_source, faces=faces)
+                         normalization=norm.to_dict(), sharp_source=sharp_source, faces=faces,
+                         sharpness=sharpness, sharp_angle_deg=cad.sharp_angle_deg)
     clock.lap("curves")
     v, f, n, face_id = brep.triangulate(shape, cad.mesh_linear_deflection * side, cad.mesh_angular_deflection)
     mesh = trimesh.Trimesh(vertices=norm.apply(v), faces=f, vertex_normals=n, process=False)

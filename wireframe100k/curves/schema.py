@@ -111,6 +111,19 @@ def _faces(d: dict, where: str) -> tuple[int, ...]:
     return tuple(sorted(v))
 
 
+def _sharpness(d: dict, where: str) -> dict:
+    """The optional ``sharpness`` field of a curve: {"test", "dihedral_deg": [min, median, max] | None}."""
+    v = d["sharpness"]
+    if not isinstance(v, dict) or v.get("test") not in ("dihedral", "boundary", "free"):
+        raise CurveSchemaError(f"{where}: field 'sharpness' must be {{'test': 'dihedral' | 'boundary' | "
+                               f"'free', 'dihedral_deg': [min, median, max] or null}}, got {v!r}")
+    a = v.get("dihedral_deg")
+    if a is not None and not (isinstance(a, list) and len(a) == 3 and all(
+            isinstance(x, (int, float)) and not isinstance(x, bool) for x in a)):
+        raise CurveSchemaError(f"{where}: field 'sharpness.dihedral_deg' must be [min, median, max], got {a!r}")
+    return {"test": v["test"], "dihedral_deg": None if a is None else tuple(float(x) for x in a)}
+
+
 def _r(x) -> Any:
     """Plain-Python floats for JSON (repr round-trips float64 exactly)."""
     return np.asarray(x, dtype=np.float64).tolist()
@@ -142,6 +155,12 @@ class CurvesDocument:
     ``faces`` {curve id: sorted B-rep face indices the curve's edge bounds} (the face order of the
     mesh's ``face_id`` and of ``vNNN.face.png``); written as each curve's optional ``faces`` field,
     empty where the source has no B-rep faces (ABC features + mesh, synthetic curves).
+    ``sharpness`` {curve id: {"test": "dihedral" | "boundary" | "free", "dihedral_deg": [min,
+    median, max] or None}}: how the geometry judges the edge (the dihedral angle along it against
+    ``sharp_angle_deg``, a single face's border, no face), written as each curve's optional
+    ``sharpness`` field; ``sharp_angle_deg`` (top level, optional) the geometric test's threshold.
+    Where ``sharp_source`` is "abc_features" the ``sharp`` flags are ABC's, and these say what the
+    geometry would have said.
     """
 
     model_id: str
@@ -151,19 +170,28 @@ class CurvesDocument:
                                                          "object_size": 1.0})
     sharp_source: str = "geometry"
     faces: dict[int, tuple[int, ...]] = field(default_factory=dict)
+    sharpness: dict[int, dict] = field(default_factory=dict)
+    sharp_angle_deg: float | None = None
 
     def by_id(self) -> dict[int, Curve]:
         return {c.id: c for c in self.curves}
 
     def to_dict(self) -> dict:
-        return {"schema": SCHEMA, "model_id": self.model_id, "source": self.source,
-                "normalization": self.normalization, "sharp_source": self.sharp_source,
-                "curves": [self._curve_dict(c) for c in self.curves]}
+        d = {"schema": SCHEMA, "model_id": self.model_id, "source": self.source,
+             "normalization": self.normalization, "sharp_source": self.sharp_source}
+        if self.sharp_angle_deg is not None:
+            d["sharp_angle_deg"] = float(self.sharp_angle_deg)
+        d["curves"] = [self._curve_dict(c) for c in self.curves]
+        return d
 
     def _curve_dict(self, c: Curve) -> dict:
         d = curve_to_dict(c)
         if c.id in self.faces:
             d["faces"] = [int(f) for f in self.faces[c.id]]
+        if c.id in self.sharpness:
+            sh = self.sharpness[c.id]
+            d["sharpness"] = {"test": sh["test"], "dihedral_deg": None if sh["dihedral_deg"] is None
+                              else [round(float(a), 4) for a in sh["dihedral_deg"]]}
         return d
 
     @classmethod
@@ -188,8 +216,14 @@ class CurvesDocument:
             raise CurveSchemaError("field 'normalization' must hold 'scale' and 'translation'")
         faces = {c.id: _faces(raw[i], f"curve #{i} (id {c.id})") for i, c in enumerate(curves)
                  if "faces" in raw[i]}
+        sharpness = {c.id: _sharpness(raw[i], f"curve #{i} (id {c.id})") for i, c in enumerate(curves)
+                     if "sharpness" in raw[i]}
+        angle = d.get("sharp_angle_deg")
+        if angle is not None and (not isinstance(angle, (int, float)) or isinstance(angle, bool)):
+            raise CurveSchemaError(f"field 'sharp_angle_deg' must be a number, got {angle!r}")
         return cls(model_id=d["model_id"], curves=curves, source=d.get("source", {}),
-                   normalization=norm, sharp_source=d.get("sharp_source", "geometry"), faces=faces)
+                   normalization=norm, sharp_source=d.get("sharp_source", "geometry"), faces=faces,
+                   sharpness=sharpness, sharp_angle_deg=None if angle is None else float(angle))
 
     def dumps(self) -> str:
         """Canonical JSON text: same document, same bytes."""

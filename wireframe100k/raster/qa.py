@@ -8,6 +8,9 @@
   ``min_visible_px``, stale or foreign masks).
 - ``reprojection_error``: mask pixels lifted through the depth map, distance to their own curve.
 - single-view curves: curves visible in exactly one view, which cannot be associated across views.
+- near-threshold share: mask pixels on curves whose largest dihedral angle (curves.json
+  ``sharpness``) is within ``NEAR_THRESHOLD_DEG`` of the sharpness threshold: labels that a small
+  change of the threshold, or of the geometry, would add or remove.
 - against an independent reference (``raster.reference``: exact ray casts of curve points against
   the model's mesh, on ``qa_reference_views`` evenly spaced views per model): ``hidden_drawn_share``
   (mask length drawn where its curve is hidden) and ``visible_undrawn_share`` (visible curve length
@@ -39,6 +42,9 @@ from ..recipe import MaskConfig
 from .masks import PreparedCurves, VisibilityTest, _stamp, prepare_curves
 
 _WORST = 5  # views (and models) listed as the worst in reports
+# A curve is "near the sharpness threshold" when its largest dihedral angle (what the geometric
+# test compares) is within this many degrees of ``sharp_angle_deg``.
+NEAR_THRESHOLD_DEG = 5.0
 
 
 # --- per-view figures -------------------------------------------------------------------------
@@ -272,6 +278,15 @@ def reference_figures(doc, mesh, views, cfg: MaskConfig) -> dict:
             "visible_undrawn_share": tot["undrawn_px"] / vis if vis > 0 else 0.0}
 
 
+def near_threshold_ids(doc) -> list[int]:
+    """Ids of the curves whose largest dihedral angle is within ``NEAR_THRESHOLD_DEG`` of the
+    document's ``sharp_angle_deg`` ([] where the document has no angles or no threshold)."""
+    if doc.sharp_angle_deg is None:
+        return []
+    return sorted(cid for cid, sh in doc.sharpness.items() if sh["dihedral_deg"] is not None
+                  and abs(sh["dihedral_deg"][2] - doc.sharp_angle_deg) <= NEAR_THRESHOLD_DEG)
+
+
 def _model_views(source):
     """(model_id, curves document, iterator of (index, camera, depth, yx, ids, face ids or None))."""
     if isinstance(source, (str, Path)):
@@ -312,6 +327,8 @@ def qa_model(source, cfg: MaskConfig | None = None) -> dict:
         kept.append((int(i), camera, yx, ids))
         for cid in np.unique(ids):
             seen[int(cid)] = seen.get(int(cid), 0) + 1
+    near = near_threshold_ids(doc)
+    near_px = sum(int(np.isin(v[3], near).sum()) for v in kept) if near else 0
     mesh = _mesh(source) if cfg.qa_reference_views > 0 else None
     chosen = set(reference_view_indices([v[0] for v in kept], cfg.qa_reference_views))
     ref = (reference_figures(doc, mesh, [v for v in kept if v[0] in chosen], cfg) if mesh is not None
@@ -328,6 +345,7 @@ def qa_model(source, cfg: MaskConfig | None = None) -> dict:
         **{k: _median([v[k] for v in per_view]) for k in ("reprojection_median_px", "reprojection_median_rel")},
         "single_view_curves": sorted(c for c, n in seen.items() if n == 1),
         "curves_seen": len(seen),
+        "near_threshold_curves": near, "near_threshold_pixels": int(near_px),
         **ref,
         "per_view": per_view,
         "worst_views": [{"index": v["index"], "discontinuity_share": v["discontinuity_share"],
@@ -358,6 +376,7 @@ def summarize(models: Iterable[dict], cfg: MaskConfig | None = None) -> dict:
         **{k: _median([m[k] for m in models]) for k in ("reprojection_median_px", "reprojection_median_rel")},
         "single_view_curves": sum(len(m["single_view_curves"]) for m in models),
         "curves_seen": sum(m["curves_seen"] for m in models),
+        "near_threshold_share": (sum(m["near_threshold_pixels"] for m in models) / px if px else 0.0),
         **_reference_summary(models),
         "worst_views": sorted(views, key=lambda v: (v["discontinuity_share"], -v["undrawn_share"]))[:_WORST],
         "thresholds": {"min_discontinuity_share": cfg.qa_min_discontinuity_share,
@@ -415,6 +434,8 @@ def format_summary(summary: dict) -> str:
              f"  {'reprojection median / object size':<34}{format_figure(s['reprojection_median_rel'], 5)}",
              f"  {'curves seen in exactly one view':<34}{s['single_view_curves']:>10d}  "
              f"(of {s['curves_seen']} model-curves seen)",
+             f"  {'on curves near the sharp threshold':<34}{s['near_threshold_share']:>10.4f}  "
+             f"(largest dihedral within {NEAR_THRESHOLD_DEG:g} deg of it)",
              f"  {'drawn but hidden (exact rays)':<34}{format_figure(s['hidden_drawn_share'], 4)}  "
              f"<= {s['thresholds']['max_hidden_drawn_share']}",
              f"  {'visible but undrawn (exact rays)':<34}{format_figure(s['visible_undrawn_share'], 4)}  "
