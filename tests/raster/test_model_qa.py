@@ -171,7 +171,8 @@ def test_qa_model_summarize_and_single_view_curves(models):
     assert s["pixels"] == plate["pixels"] + q["pixels"]
     assert s["single_view_curves"] == len(plate["single_view_curves"]) + len(q["single_view_curves"])
     s2 = qa.summarize([plate, q2], CFG)
-    assert len(s2["problems"]) == 1 and "undrawn share" in s2["problems"][0]
+    # the masks' own check and the independent reference both see the missing pixels
+    assert len(s2["problems"]) == 2 and all("undrawn share" in p for p in s2["problems"])
     text = qa.format_summary(s2)
     assert "FAIL undrawn share" in text and "step v" in text
 
