@@ -25,7 +25,8 @@ class FitSettings:
                                         # pixels in another view votes for it, farther against
     min_view_keep: float = 0.5          # a view keeping fewer of an instance's lifts is dropped for it
     voxel_px: float = 1.0               # lifts are averaged on a voxel grid of this size
-    min_points: int = 12                # instances with fewer voxel points are not fitted
+    min_points: int = 6                 # instances with fewer voxel points are not fitted (12 lost
+                                        # small curves at the far default cameras: docs/fit_eval.md)
     # --- initialisation (fit.init) ----------------------------------------------------------
     ransac_iterations: int = 200
     inlier_px: float = 2.0              # RANSAC inlier distance
