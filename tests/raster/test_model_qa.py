@@ -57,7 +57,7 @@ def test_write_model_masks_files_counts_and_determinism(models):
         assert list(meta["visible"]) == [str(k) for k in sorted(int(k) for k in meta["visible"])]
         assert summary["per_view"][i] == {"index": i, "curves": len(uniq), "pixels": len(ids)}
     after = layout.read_json(d / "v002.view.json")
-    assert list(after)[:-1] == list(before) and list(after)[-1] == "visible"
+    assert list(after)[:-2] == list(before) and list(after)[-2:] == ["visible", "curve_stats"]
     assert all(after[k] == before[k] for k in before)
     first = _hashes(d)
     write_model_masks(d, CFG)  # again: same bytes, also for the rewritten view.json
@@ -171,7 +171,8 @@ def test_qa_model_summarize_and_single_view_curves(models):
     assert s["pixels"] == plate["pixels"] + q["pixels"]
     assert s["single_view_curves"] == len(plate["single_view_curves"]) + len(q["single_view_curves"])
     s2 = qa.summarize([plate, q2], CFG)
-    assert len(s2["problems"]) == 1 and "undrawn share" in s2["problems"][0]
+    # the masks' own check and the independent reference both see the missing pixels
+    assert len(s2["problems"]) == 2 and all("undrawn share" in p for p in s2["problems"])
     text = qa.format_summary(s2)
     assert "FAIL undrawn share" in text and "step v" in text
 

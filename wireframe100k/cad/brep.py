@@ -9,7 +9,10 @@ Everything here is in the CAD frame (the STEP file's units, usually mm). The cal
 - ``edge_curve(edge_id, edge, tolerance)`` -> a ``Line``, ``Ellipse`` or ``BezierChain``;
 - ``edge_flags(shape, edges, sharp_angle_deg)`` -> (sharp, seam) per edge, from the faces around it;
 - ``triangulate(shape, linear, angular)`` -> vertices, faces, vertex normals, outward-facing, and
-  the number of faces that failed to triangulate even after healing (``ShapeFix_Shape``).
+  the B-rep face index of each triangle (``TopExp.MapShapes(shape, TopAbs_FACE)`` order, 0-based), and
+  the number of faces that failed to triangulate even after healing (``ShapeFix_Shape``);
+- ``edge_faces(shape, edges)`` -> the B-rep face indices (same order) each edge bounds;
+- ``edge_dihedrals(shape, edges)`` -> the dihedral angle along each edge (min, median, max).
 
 Curve direction follows the edge's underlying 3D curve and its parameter range
 (``BRepAdaptor_Curve.FirstParameter .. LastParameter``), not the edge's orientation in one face:
@@ -323,13 +326,93 @@ def edge_flags(shape, edges, sharp_angle_deg: float) -> list[tuple[bool, bool]]:
     return out
 
 
-def heal(shape) -> TopoDS_Shape:
+def heal(shape) -> tuple[TopoDS_Shape, list[int] | None]:
     """A copy of ``shape`` repaired by ``ShapeFix_Shape`` (wires closed and ordered, small edges and
-    gaps removed, tolerances fixed), for meshing. Its edges may differ from the original's, so the
-    curves (whose ids are the original's edge map) are never taken from it."""
+    gaps removed, tolerances fixed), for meshing, and for each of its faces (canonical order) the
+    index of the original face it came from; None where some face has no single origin. Its edges
+    may differ from the original's, so the curves (whose ids are the original's edge map) are never
+    taken from it."""
     fix = ShapeFix_Shape(shape)
     fix.Perform()
-    return fix.Shape()
+    healed = fix.Shape()
+    context = fix.Context()
+    original, new = TopTools_IndexedMapOfShape(), TopTools_IndexedMapOfShape()
+    TopExp.MapShapes_s(shape, TopAbs_FACE, original)
+    TopExp.MapShapes_s(healed, TopAbs_FACE, new)
+    origin: list[int | None] = [None] * new.Extent()
+    for i in range(1, original.Extent() + 1):
+        replaced = context.Value(original.FindKey(i))
+        parts = TopTools_IndexedMapOfShape()
+        TopExp.MapShapes_s(replaced, TopAbs_FACE, parts)
+        for k in range(1, parts.Extent() + 1):
+            j = new.FindIndex(parts.FindKey(k))
+            if j > 0:
+                origin[j - 1] = i - 1
+    return healed, (None if any(o is None for o in origin) else origin)
+
+
+def edge_dihedrals(shape, edges) -> list[tuple[str, tuple[float, float, float] | None]]:
+    """How each ``(id, edge)`` of ``edges`` can be judged sharp, and the dihedral angle along it:
+    ("dihedral", (min, median, max) degrees) over the samples where ``edge_flags`` measures it (the
+    largest angle between the outward normals of its sides at each sample; a seam compares its
+    face with itself), ("boundary", None) for an edge bounding a single face (an open shell's
+    border, sharp by definition), ("free", None) for an edge on no face."""
+    ancestors = TopTools_IndexedDataMapOfShapeListOfShape()
+    TopExp.MapShapesAndAncestors_s(shape, TopAbs_EDGE, TopAbs_FACE, ancestors)
+    out = []
+    for _, edge in edges:
+        faces = []
+        if ancestors.Contains(edge):
+            for f in ancestors.FindFromKey(edge):
+                if not any(f.IsSame(g) for g in faces):
+                    faces.append(f)
+        faces = [TopoDS.Face_s(f) for f in faces]
+        seam_faces = [f for f in faces if BRep_Tool.IsClosed_s(edge, f)]
+        sides = [_FaceSide(edge, f) for f in faces]
+        flipped = TopoDS.Edge_s(edge.Reversed())
+        sides += [_FaceSide(flipped, f) for f in seam_faces]
+        if not sides:
+            out.append(("free", None))
+            continue
+        if len(sides) == 1:
+            out.append(("boundary", None))
+            continue
+        adaptor = BRepAdaptor_Curve(edge)
+        u0, u1 = adaptor.FirstParameter(), adaptor.LastParameter()
+        angles = []
+        for f in _DIHEDRAL_SAMPLES:
+            u = u0 + f * (u1 - u0)
+            point = adaptor.Value(u)
+            normals = [n for n in (sd.normal(u, point) for sd in sides) if n is not None]
+            pairs = [math.degrees(math.acos(float(np.clip(a @ b, -1.0, 1.0))))
+                     for i, a in enumerate(normals) for b in normals[i + 1:]]
+            if pairs:
+                angles.append(max(pairs))
+        stats = (float(min(angles)), float(np.median(angles)), float(max(angles))) if angles else (0.0, 0.0, 0.0)
+        out.append(("dihedral", stats))
+    return out
+
+
+def edge_faces(shape, edges) -> list[tuple[int, ...]]:
+    """For each ``(id, edge)`` of ``edges``, the sorted indices of the B-rep faces it bounds, in the
+    canonical face order of ``triangulate`` (``TopExp.MapShapes(shape, TopAbs_FACE)``, 0-based):
+    two for a crease or a smooth edge, one for a seam or an open shell's border, none for a free wire."""
+    fmap = TopTools_IndexedMapOfShape()
+    TopExp.MapShapes_s(shape, TopAbs_FACE, fmap)
+    ancestors = TopTools_IndexedDataMapOfShapeListOfShape()
+    TopExp.MapShapesAndAncestors_s(shape, TopAbs_EDGE, TopAbs_FACE, ancestors)
+    out = []
+    for _, edge in edges:
+        found = set()
+        if ancestors.Contains(edge):
+            for f in ancestors.FindFromKey(edge):
+                index = fmap.FindIndex(f)
+                if index > 0:
+                    found.add(index - 1)
+        out.append(tuple(sorted(found)))
+    return out
+
+
 
 
 def _unmeshed(shape) -> int:
@@ -343,8 +426,10 @@ def _unmeshed(shape) -> int:
 
 
 def triangulate(shape, linear_deflection: float, angular_deflection: float):
-    """Triangle mesh of all faces: vertices (V, 3), faces (F, 3) int64, vertex normals (V, 3), and
-    the number of B-rep faces without triangles.
+    """Triangle mesh of all faces: vertices (V, 3), faces (F, 3) int64, vertex normals (V, 3), the
+    B-rep face index (F,) int64 of each triangle (see ``edge_faces``; None when healing changed the
+    faces so that not every one has a single original face), and the number of B-rep faces without
+    triangles.
 
     ``linear_deflection`` in CAD units, ``angular_deflection`` in radians. When a face fails to
     triangulate, the shape is healed (``heal``) and meshed again, and the faces that still fail are
@@ -354,13 +439,14 @@ def triangulate(shape, linear_deflection: float, angular_deflection: float):
     reversed faces so that both point out of the solid.
     """
     BRepMesh_IncrementalMesh(shape, linear_deflection, False, angular_deflection, False)
+    healed, origin = False, None  # origin: healed face -> original face index
     if _unmeshed(shape):
-        shape = heal(shape)
+        (shape, origin), healed = heal(shape), True
         BRepMesh_IncrementalMesh(shape, linear_deflection, False, angular_deflection, False)
     failed = 0
     fmap = TopTools_IndexedMapOfShape()
     TopExp.MapShapes_s(shape, TopAbs_FACE, fmap)
-    verts, tris, norms = [], [], []
+    verts, tris, norms, owner = [], [], [], []
     offset = 0
     for i in range(1, fmap.Extent() + 1):
         face = TopoDS.Face_s(fmap.FindKey(i))
@@ -389,7 +475,12 @@ def triangulate(shape, linear_deflection: float, angular_deflection: float):
         verts.append(v)
         norms.append(vn)
         tris.append(f + offset)
+        owner.append(np.full(len(f), i - 1, dtype=np.int64))
         offset += n
     if not tris:
         raise CadError("triangulation produced no triangles")
-    return np.concatenate(verts), np.ascontiguousarray(np.concatenate(tris)), np.concatenate(norms), failed
+    face_id = np.concatenate(owner)
+    if healed:  # ids of the original faces, as the curves' adjacent faces name them
+        face_id = None if origin is None else np.asarray(origin, np.int64)[face_id]
+    return (np.concatenate(verts), np.ascontiguousarray(np.concatenate(tris)), np.concatenate(norms),
+            face_id, failed)

@@ -22,6 +22,7 @@ import trimesh
 
 from ..curves import CurvesDocument, curves_bbox
 from ..errors import CadError
+from ..layout import MESH_FACE_ID
 from ..recipe import CadConfig
 from . import abc
 from .mesh import read_mesh
@@ -132,6 +133,9 @@ def _load_step(spec: ModelSpec, step_path: Path, cad: CadConfig, clock: _Clock, 
     curves = [c for c, k in zip(curves, keep) if k]
     _check_curve_limits(curves, cad, step_path)
     flags = brep.edge_flags(shape, edges, cad.sharp_angle_deg)
+    faces = {c.id: f for c, f in zip(curves, brep.edge_faces(shape, edges))}
+    sharpness = {c.id: {"test": test, "dihedral_deg": angles}
+                 for c, (test, angles) in zip(curves, brep.edge_dihedrals(shape, edges))}
     sharp = _abc_sharp(spec, shape, curves, cad, brep, side)
     sharp_source = "geometry"
     # Curve ids are always the STEP's edge-map indices; they are ABC's feature indices only when
@@ -145,23 +149,30 @@ def _load_step(spec: ModelSpec, step_path: Path, cad: CadConfig, clock: _Clock, 
     world = [replace(c.transformed(norm.scale, None, norm.t), sharp=s, seam=seam)
              for c, (s, seam) in zip(curves, flags)]
     doc = CurvesDocument(model_id=spec.model_id, curves=world, source=source,
-                         normalization=norm.to_dict(), sharp_source=sharp_source)
+                         normalization=norm.to_dict(), sharp_source=sharp_source, faces=faces,
+                         sharpness=sharpness, sharp_angle_deg=cad.sharp_angle_deg)
     clock.lap("curves")
-    v, f, n, unmeshed = brep.triangulate(shape, cad.mesh_linear_deflection * side, cad.mesh_angular_deflection)
+    v, f, n, face_id, unmeshed = brep.triangulate(shape, cad.mesh_linear_deflection * side,
+                                                 cad.mesh_angular_deflection)
     if unmeshed:
-        faces = brep.face_count(shape)
+        n_faces = brep.face_count(shape)
         if cad.unmeshed_faces == "fail":
-            raise CadError(f"{unmeshed} of {faces} B-rep faces failed to triangulate, also after healing "
+            raise CadError(f"{unmeshed} of {n_faces} B-rep faces failed to triangulate, also after healing "
                            "(ShapeFix_Shape): the render would show through them and curves behind them "
                            "would be labelled visible (cad.unmeshed_faces: flag keeps such a model, flagged)",
                            path=step_path)
         log.warning("%s: %d of %d faces failed to triangulate; kept (cad.unmeshed_faces: flag)",
-                    step_path, unmeshed, faces)
+                    step_path, unmeshed, n_faces)
         doc.source["unmeshed_faces"] = unmeshed
     if len(f) > cad.max_triangles:
         raise CadError(f"the mesh has {len(f)} triangles, over cad.max_triangles ({cad.max_triangles})",
                        path=step_path)
     mesh = trimesh.Trimesh(vertices=norm.apply(v), faces=f, vertex_normals=n, process=False)
+    if face_id is not None:  # None: healing changed the faces, so the render has no face-id pass
+        mesh.face_attributes[MESH_FACE_ID] = face_id.astype(np.int32)
+    else:
+        log.warning("%s: healed faces have no single original face: no face ids (depth-only visibility)",
+                    step_path)
     clock.lap("mesh")
     return CadModel(model_id=spec.model_id, curves=doc, mesh=mesh, timings=clock.done())
 

@@ -13,7 +13,12 @@ folder) and the member.
 
 Arrays of one view (``ViewData``): ``rgb`` (H, W, 3) uint8, ``depth`` (H, W) float32 metres (0 = no
 hit), ``fg`` (H, W) bool, ``yx`` (N, 2) uint16 curve pixels with ``ids`` (N,) uint16 curve ids,
-``visible`` {curve id: visible pixel count}, ``camera`` the view's ``cameras.Camera``.
+``visible`` {curve id: visible pixel count}, ``camera`` the view's ``cameras.Camera``,
+``curve_stats`` {curve id: {``in_frustum_m``, ``visible_m``, ``visible_fraction``, ``border_cut``,
+``pixels``, ``no_mask``}} for every curve of the model (empty for data written without them),
+``face`` (H, W) int32 B-rep face ids (-1 = none) from ``vNNN.face.png``, None where the model has none,
+``curves2d`` {curve id: [polyline (n, 2) float32 pixel x, y, ...]}: the visible pieces of each curve
+of the masks from ``vNNN.curves2d.npz``, None for data written without them.
 """
 
 from __future__ import annotations
@@ -51,6 +56,9 @@ class ViewData:
     yx: np.ndarray
     ids: np.ndarray
     visible: dict[int, int]
+    curve_stats: dict[int, dict] = field(default_factory=dict)
+    face: np.ndarray | None = None
+    curves2d: dict[int, list[np.ndarray]] | None = None
 
 
 @dataclass
@@ -118,6 +126,15 @@ def _visible(d: dict) -> dict[int, int]:
     return {int(k): int(v) for k, v in d.get("visible", {}).items()}
 
 
+def _curve_stats(d: dict) -> dict[int, dict]:
+    """view.json ``curve_stats`` (columns) as {curve id: {column: value}}; {} where absent."""
+    cols = d.get("curve_stats") or {}
+    ids = cols.get("id", [])
+    if any(len(v) != len(ids) for v in cols.values()):
+        raise ValueError("curve_stats columns differ in length")
+    return {int(cid): {k: v[n] for k, v in cols.items() if k != "id"} for n, cid in enumerate(ids)}
+
+
 _IMAGES = {"rgb": ("rgb.png", lambda d: layout.decode_png(d, 3)),
            "depth": ("depth.exr", layout.decode_depth_exr),
            "fg": ("fg.png", lambda d: layout.decode_png(d, 1) > 127)}
@@ -132,6 +149,18 @@ def _decode_image(dec: _Decoder, i: int, kind: str, camera: Camera) -> np.ndarra
     return arr
 
 
+def _decode_face(dec: _Decoder, i: int, camera: Camera) -> np.ndarray | None:
+    """View ``i``'s face ids, None where it has no ``face.png`` (an optional file)."""
+    name = layout.view_name(i, layout.FACE_SUFFIX)
+    if name not in dec.files:
+        return None
+    face = dec.decode(name, layout.decode_face_ids)
+    if face.shape != (camera.height, camera.width):
+        raise dec.fail(name, f"image is {face.shape[1]}x{face.shape[0]} but view.json says "
+                       f"{camera.width}x{camera.height}")
+    return face
+
+
 def _decode_meta(dec: _Decoder, i: int) -> dict:
     """The camera, curve pixels and visible counts of view ``i``, checked against each other."""
     meta = dec.decode(layout.view_name(i, "view.json"), json.loads)
@@ -139,7 +168,18 @@ def _decode_meta(dec: _Decoder, i: int) -> dict:
     yx, ids = dec.decode(layout.view_name(i, "curves.npz"), layout.decode_curve_pixels)
     if len(yx) and (int(yx[:, 0].max()) >= camera.height or int(yx[:, 1].max()) >= camera.width):
         raise dec.fail(layout.view_name(i, "curves.npz"), "curve pixel outside the image")
-    return dict(index=i, camera=camera, yx=yx, ids=ids, visible=_visible(meta))
+    stats = dec.decode(layout.view_name(i, "view.json"), lambda _: _curve_stats(meta))
+    name = layout.view_name(i, layout.CURVES2D_SUFFIX)
+    curves2d = dec.decode(name, lambda d: _pieces(*layout.decode_curves2d(d))) if name in dec.files else None
+    return dict(index=i, camera=camera, yx=yx, ids=ids, visible=_visible(meta), curve_stats=stats,
+                curves2d=curves2d)
+
+
+def _pieces(ids, offsets, uv) -> dict[int, list[np.ndarray]]:
+    out: dict[int, list[np.ndarray]] = {}
+    for k, cid in enumerate(ids):
+        out.setdefault(int(cid), []).append(uv[offsets[k]:offsets[k + 1]])
+    return out
 
 
 class LazyViewData:
@@ -149,10 +189,12 @@ class LazyViewData:
 
     def __init__(self, dec: _Decoder, meta: dict):
         self._dec = dec
-        self.index, self.camera, self.yx, self.ids, self.visible = (
-            meta["index"], meta["camera"], meta["yx"], meta["ids"], meta["visible"])
+        self.index, self.camera, self.yx, self.ids, self.visible, self.curve_stats, self.curves2d = (
+            meta["index"], meta["camera"], meta["yx"], meta["ids"], meta["visible"], meta["curve_stats"],
+            meta["curves2d"])
 
     rgb = property(lambda self: _decode_image(self._dec, self.index, "rgb", self.camera))
+    face = property(lambda self: _decode_face(self._dec, self.index, self.camera))
     depth = property(lambda self: _decode_image(self._dec, self.index, "depth", self.camera))
     fg = property(lambda self: _decode_image(self._dec, self.index, "fg", self.camera))
 
@@ -161,7 +203,8 @@ def decode_view(dec: _Decoder, i: int, lazy_images: bool = False) -> ViewData | 
     meta = _decode_meta(dec, i)
     if lazy_images:
         return LazyViewData(dec, meta)
-    return ViewData(**meta, **{k: _decode_image(dec, i, k, meta["camera"]) for k in _IMAGES})
+    return ViewData(**meta, **{k: _decode_image(dec, i, k, meta["camera"]) for k in _IMAGES},
+                    face=_decode_face(dec, i, meta["camera"]))
 
 
 _DECODED = {layout.CURVES_FILE, layout.SCENE_FILE}
