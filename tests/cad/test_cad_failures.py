@@ -28,6 +28,12 @@ def test_face_that_fails_to_mesh_fails_or_is_flagged(tmp_path):
     m = load_model(_step(path), CadConfig(unmeshed_faces="flag"))
     assert m.curves.source["unmeshed_faces"] == 1
     assert len(m.mesh.faces) == 12  # the box's six squares; the zero-area face has none
+    # the mesh was healed, yet its face ids are the original shape's, as the curves' faces name them
+    face_id = m.mesh.face_attributes["face_id"]
+    assert sorted(set(face_id.tolist())) == [0, 1, 2, 3, 4, 5]
+    normal = {int(i): m.mesh.face_normals[face_id == i].mean(axis=0) for i in set(face_id.tolist())}
+    box_edges = [m.curves.faces[c.id] for c in m.curves.curves if len(m.curves.faces[c.id]) == 2]
+    assert len(box_edges) == 12 and all(abs(normal[a] @ normal[b]) < 1e-9 for a, b in box_edges)
 
 
 def test_tessellated_only_step_is_a_clear_error(tmp_path):
