@@ -139,7 +139,7 @@ def test_geometric_sharp_agrees_with_abc(abc_geometric, abc_entries, abc_step):
         sides = [brep._FaceSide(edges[i], f) for f in faces]
         from OCP.BRepAdaptor import BRepAdaptor_Curve
 
-        assert brep._max_dihedral(sides, BRepAdaptor_Curve(edges[i])) < 1.0
+        assert max(brep._dihedral_samples(sides, BRepAdaptor_Curve(edges[i]))) < 1.0
 
 
 def test_seams(abc_geometric, abc_entries):

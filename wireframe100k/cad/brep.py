@@ -276,19 +276,43 @@ class _FaceSide:
         return _face_normal(self.surface, uv, self.reversed)
 
 
-def _max_dihedral(sides: list[_FaceSide], adaptor: BRepAdaptor_Curve) -> float:
-    """Largest angle (degrees) between the outward normals of any two sides, over the samples."""
+def _dihedral_samples(sides: list[_FaceSide], adaptor: BRepAdaptor_Curve) -> list[float]:
+    """At each sample along the edge where two sides have a normal, the largest angle (degrees)
+    between the outward normals of any two sides."""
     u0, u1 = adaptor.FirstParameter(), adaptor.LastParameter()
-    worst = 0.0
+    angles = []
     for f in _DIHEDRAL_SAMPLES:
         u = u0 + f * (u1 - u0)
         point = adaptor.Value(u)
         normals = [n for n in (s.normal(u, point) for s in sides) if n is not None]
-        for i in range(len(normals)):
-            for j in range(i + 1, len(normals)):
-                cos = float(np.clip(normals[i] @ normals[j], -1.0, 1.0))
-                worst = max(worst, math.degrees(math.acos(cos)))
-    return worst
+        pairs = [math.degrees(math.acos(float(np.clip(a @ b, -1.0, 1.0))))
+                 for i, a in enumerate(normals) for b in normals[i + 1:]]
+        if pairs:
+            angles.append(max(pairs))
+    return angles
+
+
+def _edge_sides(edge, ancestors) -> tuple[list[_FaceSide], bool]:
+    """The face sides of ``edge`` (``ancestors``: edge -> faces of the shape) and whether it is a
+    seam (closed on one of its faces)."""
+    faces = []
+    if ancestors.Contains(edge):
+        for f in ancestors.FindFromKey(edge):
+            if not any(f.IsSame(g) for g in faces):
+                faces.append(f)
+    faces = [TopoDS.Face_s(f) for f in faces]
+    seam_faces = [f for f in faces if BRep_Tool.IsClosed_s(edge, f)]
+    sides = [_FaceSide(edge, f) for f in faces]
+    # A seam face is on both sides of its seam: one pcurve for each orientation of the edge.
+    flipped = TopoDS.Edge_s(edge.Reversed())
+    sides += [_FaceSide(flipped, f) for f in seam_faces]
+    return sides, bool(seam_faces)
+
+
+def _edge_face_ancestors(shape):
+    ancestors = TopTools_IndexedDataMapOfShapeListOfShape()
+    TopExp.MapShapesAndAncestors_s(shape, TopAbs_EDGE, TopAbs_FACE, ancestors)
+    return ancestors
 
 
 def edge_flags(shape, edges, sharp_angle_deg: float) -> list[tuple[bool, bool]]:
@@ -300,28 +324,16 @@ def edge_flags(shape, edges, sharp_angle_deg: float) -> list[tuple[bool, bool]]:
     or it bounds a single face (an open shell's border). An edge on no face (a free wire) is not
     sharp: nothing is rendered there.
     """
-    ancestors = TopTools_IndexedDataMapOfShapeListOfShape()
-    TopExp.MapShapesAndAncestors_s(shape, TopAbs_EDGE, TopAbs_FACE, ancestors)
+    ancestors = _edge_face_ancestors(shape)
     out = []
     for _, edge in edges:
-        faces = []
-        if ancestors.Contains(edge):
-            for f in ancestors.FindFromKey(edge):
-                if not any(f.IsSame(g) for g in faces):
-                    faces.append(f)
-        faces = [TopoDS.Face_s(f) for f in faces]
-        seam_faces = [f for f in faces if BRep_Tool.IsClosed_s(edge, f)]
-        seam = bool(seam_faces)
-        sides = [_FaceSide(edge, f) for f in faces]
-        # A seam face is on both sides of its seam: one pcurve for each orientation of the edge.
-        flipped = TopoDS.Edge_s(edge.Reversed())
-        sides += [_FaceSide(flipped, f) for f in seam_faces]
+        sides, seam = _edge_sides(edge, ancestors)
         if not sides:
             sharp = False
         elif len(sides) == 1:
             sharp = True
         else:
-            sharp = _max_dihedral(sides, BRepAdaptor_Curve(edge)) > sharp_angle_deg
+            sharp = max(_dihedral_samples(sides, BRepAdaptor_Curve(edge)), default=0.0) > sharp_angle_deg
         out.append((sharp, seam))
     return out
 
@@ -357,37 +369,17 @@ def edge_dihedrals(shape, edges) -> list[tuple[str, tuple[float, float, float] |
     largest angle between the outward normals of its sides at each sample; a seam compares its
     face with itself), ("boundary", None) for an edge bounding a single face (an open shell's
     border, sharp by definition), ("free", None) for an edge on no face."""
-    ancestors = TopTools_IndexedDataMapOfShapeListOfShape()
-    TopExp.MapShapesAndAncestors_s(shape, TopAbs_EDGE, TopAbs_FACE, ancestors)
+    ancestors = _edge_face_ancestors(shape)
     out = []
     for _, edge in edges:
-        faces = []
-        if ancestors.Contains(edge):
-            for f in ancestors.FindFromKey(edge):
-                if not any(f.IsSame(g) for g in faces):
-                    faces.append(f)
-        faces = [TopoDS.Face_s(f) for f in faces]
-        seam_faces = [f for f in faces if BRep_Tool.IsClosed_s(edge, f)]
-        sides = [_FaceSide(edge, f) for f in faces]
-        flipped = TopoDS.Edge_s(edge.Reversed())
-        sides += [_FaceSide(flipped, f) for f in seam_faces]
+        sides, _ = _edge_sides(edge, ancestors)
         if not sides:
             out.append(("free", None))
             continue
         if len(sides) == 1:
             out.append(("boundary", None))
             continue
-        adaptor = BRepAdaptor_Curve(edge)
-        u0, u1 = adaptor.FirstParameter(), adaptor.LastParameter()
-        angles = []
-        for f in _DIHEDRAL_SAMPLES:
-            u = u0 + f * (u1 - u0)
-            point = adaptor.Value(u)
-            normals = [n for n in (sd.normal(u, point) for sd in sides) if n is not None]
-            pairs = [math.degrees(math.acos(float(np.clip(a @ b, -1.0, 1.0))))
-                     for i, a in enumerate(normals) for b in normals[i + 1:]]
-            if pairs:
-                angles.append(max(pairs))
+        angles = _dihedral_samples(sides, BRepAdaptor_Curve(edge))
         stats = (float(min(angles)), float(np.median(angles)), float(max(angles))) if angles else (0.0, 0.0, 0.0)
         out.append(("dihedral", stats))
     return out
@@ -399,8 +391,7 @@ def edge_faces(shape, edges) -> list[tuple[int, ...]]:
     two for a crease or a smooth edge, one for a seam or an open shell's border, none for a free wire."""
     fmap = TopTools_IndexedMapOfShape()
     TopExp.MapShapes_s(shape, TopAbs_FACE, fmap)
-    ancestors = TopTools_IndexedDataMapOfShapeListOfShape()
-    TopExp.MapShapesAndAncestors_s(shape, TopAbs_EDGE, TopAbs_FACE, ancestors)
+    ancestors = _edge_face_ancestors(shape)
     out = []
     for _, edge in edges:
         found = set()
