@@ -193,16 +193,7 @@ def encode_curve_pixels(yx: np.ndarray, ids: np.ndarray) -> bytes:
     if len(yx) != len(ids):
         raise LayoutError(f"yx has {len(yx)} rows but id has {len(ids)}")
     order = np.lexsort((yx[:, 1], yx[:, 0], ids))
-    buf = io.BytesIO()
-    # np.savez stamps the current time into the zip; fixed ZipInfo dates keep the bytes stable.
-    with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED) as z:
-        for name, arr in (("yx", yx[order]), ("id", ids[order])):
-            info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
-            info.compress_type = zipfile.ZIP_DEFLATED
-            a = io.BytesIO()
-            np.lib.format.write_array(a, np.ascontiguousarray(arr), allow_pickle=False)
-            z.writestr(info, a.getvalue())
-    return buf.getvalue()
+    return _deterministic_npz({"yx": yx[order], "id": ids[order]})
 
 
 def decode_curve_pixels(data: bytes) -> tuple[np.ndarray, np.ndarray]:
@@ -240,6 +231,7 @@ def decode_face_ids(data: bytes) -> np.ndarray:
 
 
 def _deterministic_npz(arrays: dict) -> bytes:
+    """NPZ bytes of ``{name: array}`` in the order given, the same bytes for the same arrays."""
     buf = io.BytesIO()
     # np.savez stamps the current time into the zip; fixed ZipInfo dates keep the bytes stable.
     with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED) as z:
