@@ -32,6 +32,11 @@ def test_smoke_build_has_every_model_and_verifies(smoke_split, smoke_manifest):
     assert "proc-000100.curves.json" in names and "proc-000101.v003.curves.npz" in names
     assert len(names) == 2 * (3 + 4 * 7)  # per view: rgb, depth, fg, face ids, curves, curves2d, view.json
     assert (smoke_split / "failures.jsonl").read_text() == ""
+    # a complete split keeps no checkpoints, leases or temporaries: its folder is the split
+    assert sorted(p.name for p in smoke_split.iterdir()) == [
+        "README.md", "_plan.json", "_shards", "failures.jsonl", "manifest.json", "shard-000000.tar",
+        "shard-000001.tar"]
+    assert not [p for p in (smoke_split / "_shards").iterdir() if p.suffix == ".lease"]
     v = cli("verify", smoke_split)
     assert "OK" in v.stdout.splitlines()[0]
     st = json.loads(cli("status", smoke_split, "--json").stdout)

@@ -33,6 +33,7 @@ from tqdm import tqdm
 
 from ..errors import TRANSIENT_KINDS, BuildError
 from ..recipe import Recipe
+from .checkpoint import remove_work_area
 from .datasheet import write_datasheet
 from .lease import lease_is_live, read_lease
 from .plan import PLAN_FILE, BuildPlan, PlanChange, check_model_ids, read_plan, replan, write_plan
@@ -370,6 +371,8 @@ def build_split(recipe: Recipe, recipe_text: str, out_url: str, executor, thread
     finally:
         bar.close()
         manifest.flush(force=True)
+    if manifest.to_dict()["complete"]:
+        remove_work_area(fs, root)
     write_datasheet(fs, root, plan)
     summary.seconds = time.time() - t0
     return summary

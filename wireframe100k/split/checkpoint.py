@@ -186,3 +186,11 @@ class ModelCheckpoints:
         """Remove the work area (once the shard's record is written)."""
         if self.fs.exists(self.dir):
             self.fs.rm(self.dir, recursive=True)
+
+
+def remove_work_area(fs, root: str) -> None:
+    """Remove ``_work/`` once the split is complete and it holds nothing (each shard's checkpoints
+    are removed with its record; a shard still in flight elsewhere keeps it)."""
+    path = f"{root}/{WORK_DIR}"
+    if fs.exists(path) and not fs.ls(path):
+        fs.rmdir(path)
