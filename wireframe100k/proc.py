@@ -80,17 +80,18 @@ class ChildLost(Exception):
 
 def serve_requests(conn, handle, prepare=None) -> None:
     """Child side of ``SupervisedChild``: die with the parent, run ``prepare()`` (slow imports, so
-    that a request's time limit does not pay for them), say "ready", then answer each request
-    ``payload`` with ``("ok", handle(payload))`` or ``("error", exception)`` until the parent
-    closes the pipe or sends ``("close", None)``."""
+    that a request's time limit does not pay for them), say "ready" with ``{"pid": ...}`` and the
+    dict ``prepare`` returned, then answer each request ``payload`` with ``("ok", handle(payload))``
+    or ``("error", exception)`` until the parent closes the pipe or sends ``("close", None)``."""
     die_with_parent()
+    info = {}
     if prepare is not None:
         try:
-            prepare()
+            info = prepare() or {}
         except Exception as e:
             conn.send(("error", e))
             return
-    conn.send(("ready", os.getpid()))
+    conn.send(("ready", {"pid": os.getpid(), **info}))
     while True:
         try:
             kind, payload = conn.recv()
@@ -113,19 +114,24 @@ class SupervisedChild:
 
     ``call(payload, timeout_s)`` returns the child's answer, re-raises the exception it sent
     back, or raises ``ChildLost``. Polls once a second, so a dead child is noticed within one.
+    ``ready`` is what the current child said when it was ready (``serve_requests``).
+    ``stop_timeout_s``: how long a child asked to close may take before it is killed.
     """
 
     def __init__(self, target, args: tuple = (), name: str = "wireframe100k-child",
-                 start_timeout_s: float = 300.0):
+                 start_timeout_s: float = 300.0, stop_timeout_s: float = 10.0):
         self.target, self.args, self.name, self.start_timeout_s = target, args, name, start_timeout_s
+        self.stop_timeout_s = stop_timeout_s
         self._proc = self._conn = None
+        self.ready: dict | None = None
         self.children_started = 0
 
     @property
     def pid(self) -> int | None:
         return self._proc.pid if self._proc is not None else None
 
-    def _start(self) -> None:
+    def start(self) -> None:
+        """Start a child now (``call`` starts one when there is none); raises what its start raised."""
         import multiprocessing as mp
 
         ctx = mp.get_context("spawn")
@@ -139,10 +145,12 @@ class SupervisedChild:
         if kind != "ready":
             self.stop(kill=True)
             raise payload
+        self.ready = payload
 
     def stop(self, kill: bool = False) -> None:
         proc, conn = self._proc, self._conn
         self._proc = self._conn = None
+        self.ready = None
         if proc is None:
             return
         if not kill and proc.is_alive():
@@ -150,7 +158,7 @@ class SupervisedChild:
                 conn.send(("close", None))
             except (OSError, EOFError):
                 pass
-            proc.join(10)
+            proc.join(self.stop_timeout_s)
         if proc.is_alive():
             proc.kill()
             proc.join(10)
@@ -184,7 +192,7 @@ class SupervisedChild:
 
     def call(self, payload, timeout_s: float | None, doing: str = "working"):
         if self._proc is None:
-            self._start()
+            self.start()
         try:
             self._conn.send(("request", payload))
         except (OSError, EOFError):

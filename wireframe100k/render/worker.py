@@ -19,18 +19,17 @@ from __future__ import annotations
 import importlib.util
 import itertools
 import logging
-import multiprocessing as mp
 import os
 import shutil
 import signal
 import sys
 import tempfile
-import time
 import traceback
+from functools import partial
 from pathlib import Path
 
 from ..errors import RenderError, WireframeError
-from ..proc import describe_exit, die_with_parent, exit_kind
+from ..proc import ChildLost, SupervisedChild, serve_requests
 
 log = logging.getLogger(__name__)
 
@@ -66,12 +65,12 @@ def _drop_blender_script_paths() -> None:
 
 
 def _serve(conn, device: str, threads: int, log_path: str) -> None:
-    """Child main loop: ("render", kwargs) -> ("ok", timings) | ("error", WireframeError).
+    """Child main: Blender's output to ``log_path``, then render requests (``proc.serve_requests``:
+    it dies with its parent) until told to close.
 
     Slurm signals every process of a task on time-out (USR2) and preemption (TERM); the child
     leaves them to its parent, which checkpoints and stops it, so an interrupted model is not
-    recorded as a failed one. It dies with its parent."""
-    die_with_parent()
+    recorded as a failed one."""
     for sig in (signal.SIGUSR2, signal.SIGTERM):
         signal.signal(sig, signal.SIG_IGN)
     _drop_blender_script_paths()
@@ -80,39 +79,35 @@ def _serve(conn, device: str, threads: int, log_path: str) -> None:
     os.dup2(fd, 2)
     scratch = tempfile.mkdtemp(prefix="wf100k-render-", dir=_scratch_root())
     try:
-        try:
-            import bpy
-
-            from . import engine
-        except Exception as e:
-            conn.send(("error", RenderError(f"cannot import Blender (bpy) in the render worker: "
-                                            f"{type(e).__name__}: {e}")))
-            return
-        try:
-            backend = engine.select_device(device)
-        except WireframeError as e:
-            conn.send(("error", e))
-            return
-        conn.send(("ready", {"pid": os.getpid(), "blender": bpy.app.version_string, "scratch": scratch,
-                             "device": backend}))
-        while True:
-            try:
-                kind, payload = conn.recv()
-            except EOFError:  # the parent is gone
-                return
-            if kind == "close":
-                return
-            try:
-                timings = engine.render_model(**payload, scratch_dir=scratch, device=device, threads=threads)
-                timings["rss_mb"], timings["peak_rss_mb"] = _rss_mb()
-                conn.send(("ok", timings))
-            except WireframeError as e:
-                conn.send(("error", e))
-            except Exception as e:  # a bug or a Blender failure: report it, keep serving
-                traceback.print_exc()
-                conn.send(("error", RenderError(f"{type(e).__name__}: {e}", path=payload.get("mesh_path"))))
+        serve_requests(conn, partial(_render, scratch, device, threads), partial(_prepare, scratch, device))
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
+
+
+def _prepare(scratch: str, device: str) -> dict:
+    """Import Blender and check the render device, once per child, before any time limit runs."""
+    try:
+        import bpy
+
+        from . import engine
+    except Exception as e:
+        raise RenderError(f"cannot import Blender (bpy) in the render worker: {type(e).__name__}: {e}") from None
+    return {"blender": bpy.app.version_string, "scratch": scratch, "device": engine.select_device(device)}
+
+
+def _render(scratch: str, device: str, threads: int, payload: dict) -> dict:
+    """One model (``engine.render_model``): its timings and the child's memory after it."""
+    from . import engine
+
+    try:
+        timings = engine.render_model(**payload, scratch_dir=scratch, device=device, threads=threads)
+    except WireframeError:
+        raise
+    except Exception as e:  # a bug or a Blender failure: report it, keep serving
+        traceback.print_exc()
+        raise RenderError(f"{type(e).__name__}: {e}", path=payload.get("mesh_path")) from None
+    timings["rss_mb"], timings["peak_rss_mb"] = _rss_mb()
+    return timings
 
 
 class RenderWorker:
@@ -133,12 +128,11 @@ class RenderWorker:
         self.log_dir = Path(tempfile.mkdtemp(prefix="wf100k-render-logs-") if log_dir is None else log_dir)
         self.log_dir.mkdir(parents=True, exist_ok=True)
         self.log_path = self.log_dir / f"render-worker-{os.getpid()}-{next(_WORKER_IDS)}.log"
-        self._proc = None
-        self._conn = None
+        self._child = SupervisedChild(_serve, (self.device, self.threads, str(self.log_path)),
+                                      name="render worker", start_timeout_s=START_TIMEOUT_S, stop_timeout_s=30.0)
         self._served = 0  # models served by the current child
         self._out_dir = None  # the folder the child is writing into
         self._scratch = None  # the child's scratch folder (removed here if the child is killed)
-        self.children_started = 0
         self.history: list[dict] = []
         self.devices: set[str] = set()
         self._start_error: Exception | None = None  # bpy or the device missing: no use retrying
@@ -156,8 +150,11 @@ class RenderWorker:
 
     @property
     def pid(self) -> int | None:
-        return self._proc.pid if self._proc is not None else None
+        return self._child.pid
 
+    @property
+    def children_started(self) -> int:
+        return self._child.children_started
 
     def _start(self) -> None:
         if self._start_error is not None:
@@ -165,37 +162,19 @@ class RenderWorker:
         if importlib.util.find_spec("bpy") is None:
             raise RenderError("rendering needs Blender as a Python module: pip install bpy==5.0.1 "
                               "(see requirements.txt)")
-        ctx = mp.get_context("spawn")
-        parent, child = ctx.Pipe()
-        proc = ctx.Process(target=_serve, args=(child, self.device, self.threads, str(self.log_path)),
-                           name="wireframe100k-render")
-        proc.start()
-        child.close()
-        self._proc, self._conn, self._served = proc, parent, 0
-        self.children_started += 1
-        kind, payload = self._receive(START_TIMEOUT_S, "starting")
-        if kind != "ready":
-            self._stop(kill=True)
-            self._start_error = payload
-            raise payload
-        self._scratch = payload["scratch"]
-        log.debug("render worker pid %s ready (Blender %s)", payload["pid"], payload["blender"])
+        try:
+            self._child.start()
+        except ChildLost as e:
+            raise self._lost(e, None) from None
+        except Exception as e:  # bpy or the device missing: no use starting Blender again
+            self._start_error = e
+            raise
+        self._served = 0
+        self._scratch = self._child.ready["scratch"]
+        log.debug("render worker pid %s ready (Blender %s)", self._child.ready["pid"], self._child.ready["blender"])
 
     def _stop(self, kill: bool = False) -> None:
-        proc, conn = self._proc, self._conn
-        self._proc = self._conn = None
-        if proc is None:
-            return
-        if not kill and proc.is_alive():
-            try:
-                conn.send(("close", None))
-            except (OSError, EOFError):
-                pass
-            proc.join(30)
-        if proc.is_alive():
-            proc.kill()
-            proc.join(10)
-        conn.close()
+        self._child.stop(kill=kill)
         if self._scratch is not None:  # a child that exits cleanly removes it itself
             shutil.rmtree(self._scratch, ignore_errors=True)
             self._scratch = None
@@ -227,39 +206,16 @@ class RenderWorker:
         except OSError:
             return ""
 
-    def _kill(self) -> int:
-        """Kill the child and remove its half-written temporaries; returns its pid."""
-        pid = self._proc.pid
+    def _lost(self, e: ChildLost, pid: int | None) -> RenderError:
+        """The ``RenderError`` of a child that died or was killed (``e``): its half-written
+        temporaries and scratch folder removed, the last lines of its log quoted."""
         self._stop(kill=True)
-        if self._out_dir is not None:
+        if self._out_dir is not None and pid is not None:
             for tmp in Path(self._out_dir).glob(f".*.tmp-{pid}"):
                 tmp.unlink(missing_ok=True)
-        return pid
-
-    def _died(self, doing: str) -> RenderError:
-        self._proc.join(5)
-        code = self._proc.exitcode
         tail = self._log_tail()
-        pid = self._kill()
-        return RenderError(f"the render worker (pid {pid}) died ({describe_exit(code)}) while {doing}"
-                           + (f"; last lines of its log:\n{tail}" if tail else ""), kind=exit_kind(code))
-
-    def _receive(self, timeout: float | None, doing: str):
-        conn = self._conn
-        deadline = None if not timeout else time.monotonic() + timeout
-        while True:
-            wait = 1.0 if deadline is None else max(0.0, min(1.0, deadline - time.monotonic()))
-            try:
-                if conn.poll(wait):
-                    return conn.recv()
-            except (EOFError, OSError):
-                raise self._died(doing) from None
-            if not self._proc.is_alive():
-                raise self._died(doing)
-            if deadline is not None and time.monotonic() >= deadline:
-                pid = self._kill()
-                raise RenderError(f"the render worker (pid {pid}) took over {timeout:g} s while "
-                                  f"{doing} and was killed (render.model_timeout_s)", kind="timeout")
+        why = " (render.model_timeout_s)" if e.kind == "timeout" else ""
+        return RenderError(f"{e}{why}" + (f"; last lines of its log:\n{tail}" if tail else ""), kind=e.kind)
 
     def render(self, mesh_path, scene: dict, out_dir, assets_dir=None) -> dict:
         """Render every view of ``scene`` (``wireframe100k.scene.sample_scene``) of the mesh file
@@ -270,24 +226,23 @@ class RenderWorker:
         ``rss_mb``, ``peak_rss_mb``, ``pid``. Raises ``RenderError``.
         """
         self._log_mark = self.log_path.stat().st_size if self.log_path.exists() else 0
-        if self._proc is None:
+        if self.pid is None:
             self._start()
             self._log_mark = 0
         payload = {"mesh_path": str(mesh_path), "scene": scene, "out_dir": str(out_dir),
                    "assets_dir": None if assets_dir is None else str(assets_dir)}
-        pid = self._proc.pid
+        pid = self.pid
         self._out_dir = out_dir
         try:
-            try:
-                self._conn.send(("render", payload))
-            except (OSError, EOFError):
-                raise self._died(f"receiving the model {mesh_path}") from None
-            kind, result = self._receive(self.cfg.model_timeout_s or None, f"rendering {mesh_path}")
+            result = self._child.call(payload, self.cfg.model_timeout_s or None, f"rendering {mesh_path}")
+        except ChildLost as e:
+            raise self._lost(e, pid) from None
+        except Exception:  # the model's own error: the child served it and serves on
+            self._served += 1
+            raise
         finally:
             self._out_dir = None
         self._served += 1
-        if kind == "error":
-            raise result
         result["pid"] = pid
         self.history.append({"pid": pid, "rss_mb": result["rss_mb"], "peak_rss_mb": result["peak_rss_mb"],
                              "device": result["device"]})
