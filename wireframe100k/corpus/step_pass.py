@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import logging
 import multiprocessing as mp
-import os
 import time
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
@@ -107,14 +106,3 @@ def step_rows(chunk_dir: Path, stat_rows: list[dict]) -> list[dict]:
     finally:
         reader.close()
     return rows
-
-
-def write_step_rows(rows: list[dict], path: Path) -> None:
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-
-    schema = step_schema()
-    table = pa.Table.from_pylist(rows, schema=schema) if rows else schema.empty_table()
-    tmp = path.with_name(f"{path.name}.tmp-{os.getpid()}")
-    pq.write_table(table, tmp)
-    os.replace(tmp, path)

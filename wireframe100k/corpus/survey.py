@@ -137,12 +137,13 @@ def chunk_table_path(out: Path, chunk: str) -> Path:
     return Path(out) / f"chunk-{chunk}.parquet"
 
 
-def write_rows(rows: list[dict], path: Path) -> None:
-    """Rows as one Parquet file, written aside and renamed (a reader sees all of it or nothing)."""
+def write_rows(rows: list[dict], path: Path, schema=None) -> None:
+    """Rows as one Parquet file of ``schema`` (default: the survey's), written aside and renamed
+    (a reader sees all of it or nothing)."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    schema = _schema()
+    schema = schema or _schema()
     table = pa.Table.from_pylist(rows, schema=schema) if rows else schema.empty_table()
     tmp = path.with_name(f"{path.name}.tmp-{os.getpid()}")
     pq.write_table(table, tmp)
@@ -163,7 +164,7 @@ class SurveyJob:
 def run_survey_job(job: SurveyJob, progress=None) -> dict:
     """Survey one chunk into its Parquet file and return a record the executors understand
     (``models``, ``failures``: rows whose stat file could not be read)."""
-    from .step_pass import step_rows, step_table_path, write_step_rows
+    from .step_pass import step_rows, step_schema, step_table_path
 
     t0 = time.time()
     stat_path = chunk_table_path(Path(job.out), job.chunk)
@@ -176,7 +177,7 @@ def run_survey_job(job: SurveyJob, progress=None) -> dict:
         write_rows(rows, stat_path)
     step_path = step_table_path(Path(job.out), job.chunk)
     if job.step and not step_path.is_file():
-        write_step_rows(step_rows(Path(job.root) / job.chunk, rows), step_path)
+        write_rows(step_rows(Path(job.root) / job.chunk, rows), step_path, step_schema())
     failures = [{"model_id": r["model_id"], "stage": "survey", "error_type": "StatError", "message": r["error"]}
                 for r in rows if r["error"]]
     bad = {f["model_id"] for f in failures}
