@@ -1,5 +1,5 @@
-# recipes/oracle.yaml with the default recipe's cameras (distance 1.5-3.5 m, elevation 25-65 deg)
-# and 6 parts: fitting the ground-truth masks at the paper's camera ranges
+# recipes/oracle.yaml with the paper's camera ranges (distance 1.5-3.5 m, elevation 25-65 deg: the
+# camera section's defaults with framing: free) and 6 parts: fitting the ground-truth masks there
 # (benchmarks/bench_oracle_fit.py, docs/fit_eval.md).
 name: oracle-default-cameras
 seed: 3
@@ -7,6 +7,8 @@ source:
   kind: procedural
   count: 6
   first_seed: 200
+cameras:
+  framing: free          # the paper's metres (distance's default, 1.5-3.5 m), as these figures were measured
 views:
   count: 12
   width: 256
