@@ -11,6 +11,7 @@ ids ``face`` (H, W) int32, -1 where no face of the object is seen (``vNNN.face.p
 
 from __future__ import annotations
 
+import hashlib
 import io
 import json
 import os
@@ -55,6 +56,16 @@ def view_indices(model_dir) -> list[int]:
         if stem[1:].isdigit():
             out.append(int(stem[1:]))
     return sorted(out)
+
+
+def sha256_file(path, fs=None) -> str:
+    """Hex sha256 of the file at ``path`` (on the fsspec filesystem ``fs``, else local), read in
+    1 MiB blocks."""
+    h = hashlib.sha256()
+    with (open(path, "rb") if fs is None else fs.open(path, "rb")) as f:
+        while block := f.read(1 << 20):
+            h.update(block)
+    return h.hexdigest()
 
 
 def atomic_write(path, data: bytes) -> None:

@@ -7,8 +7,8 @@ import pytest
 from scipy.interpolate import BSpline
 
 from wireframe100k.cad import ModelSpec, list_models, load_model
-from wireframe100k.cad.load import sha256_file
 from wireframe100k.curves import BezierChain, Ellipse, Line
+from wireframe100k.layout import sha256_file
 from wireframe100k.recipe import CadConfig, SourceConfig
 
 from .conftest import polyline_distance, to_cad

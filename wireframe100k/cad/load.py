@@ -10,7 +10,6 @@ bounding box becomes ``object_size``, so a recipe fraction ``f`` of the object s
 
 from __future__ import annotations
 
-import hashlib
 import logging
 import tempfile
 import time
@@ -22,7 +21,7 @@ import trimesh
 
 from ..curves import CurvesDocument, curves_bbox
 from ..errors import CadError
-from ..layout import MESH_FACE_ID
+from ..layout import MESH_FACE_ID, sha256_file
 from ..recipe import CadConfig
 from . import abc
 from .mesh import read_mesh
@@ -40,14 +39,6 @@ class CadModel:
     curves: CurvesDocument
     mesh: trimesh.Trimesh
     timings: dict[str, float] = field(default_factory=dict)
-
-
-def sha256_file(path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def _side(bbox: np.ndarray) -> float:

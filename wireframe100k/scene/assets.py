@@ -28,6 +28,7 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .. import layout
 from ..errors import RenderError
 from ..recipe import PINNED_SCHEMA
 
@@ -156,11 +157,7 @@ def sha256_file(path: Path) -> str:
     st = path.stat()
     key = (str(path), st.st_size, st.st_mtime_ns)
     if key not in _verified:
-        h = hashlib.sha256()
-        with open(path, "rb") as f:
-            while chunk := f.read(1 << 20):
-                h.update(chunk)
-        _verified[key] = h.hexdigest()
+        _verified[key] = layout.sha256_file(path)
     return _verified[key]
 
 

@@ -22,7 +22,6 @@ crashed, was killed or timed out) is built once more on a fresh child before it 
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import shutil
@@ -187,14 +186,6 @@ def record_is_valid(fs, root: str, record: dict) -> bool:
     """The record's tar exists with the recorded size (cheap; ``verify`` checks the sha256)."""
     path = f"{root}/{record['shard']['name']}"
     return fs.exists(path) and fs.size(path) == record["shard"]["bytes"]
-
-
-def sha256_file(fs, path: str) -> str:
-    h = hashlib.sha256()
-    with fs.open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 def read_qa(fs, root: str, index: int) -> dict:

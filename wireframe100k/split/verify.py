@@ -22,7 +22,7 @@ from .. import layout
 from ..curves import CurveSchemaError, CurvesDocument
 from .builder import MANIFEST
 from .plan import read_plan
-from .shard_job import RECORDS_DIR, read_record, sha256_file
+from .shard_job import RECORDS_DIR, read_record
 from .shards import TMP_MARK
 
 
@@ -146,7 +146,7 @@ def verify_split(url: str, qa: bool = True) -> dict:
         if fs.size(path) != entry["bytes"]:
             errors.append(f"{path}: {fs.size(path)} bytes, manifest says {entry['bytes']}")
             continue
-        if sha256_file(fs, path) != entry["sha256"]:
+        if layout.sha256_file(path, fs) != entry["sha256"]:
             errors.append(f"{path}: sha256 differs from the manifest")
             continue
         models: dict[str, dict[str, bytes]] = defaultdict(dict)
