@@ -16,6 +16,8 @@ def survey_request():
 
 
 def register(sub) -> None:
+    from ..split.commands import add_executor_arguments
+
     abc = sub.add_parser("abc", help="the ABC source corpus: fetch, survey, select (docs/abc.md)")
     cmds = abc.add_subparsers(dest="abc_command", metavar="ABC_COMMAND", required=True)
 
@@ -42,11 +44,7 @@ def register(sub) -> None:
     p.add_argument("--chunks", help="chunk numbers (e.g. 1-50); default every chunk folder under ROOT")
     p.add_argument("--step", action="store_true", help="also read every STEP with our reader (OCP): does it "
                                                        "read, solids, curves, mesh size (slow: ~0.1-1 s a model)")
-    p.add_argument("--executor", choices=["local", "ray", "slurm"], default="local")
-    p.add_argument("--workers", type=int, default=1)
-    p.add_argument("--ray-address", help="join this Ray cluster ('auto' for the running one)")
-    p.add_argument("--slurm-partition")
-    p.add_argument("--slurm-cluster", default=None, help="submitit cluster: default auto, 'local' for local processes")
+    add_executor_arguments(p, workers_help="parallel chunk workers (local, ray)")
     p.set_defaults(func=cmd_survey)
 
     p = cmds.add_parser("select", help="run a recipe's source.select and write the selection files")
@@ -74,21 +72,16 @@ def cmd_fetch(args) -> int:
 
 
 def cmd_survey(args) -> int:
-    from ..split.executors import LocalExecutor, RayExecutor, SlurmExecutor
+    from ..split.executors import LocalExecutor, remote_executor
     from .fetch import parse_ranges
     from .lists import chunk_name
     from .survey import run_survey, run_survey_job
 
     chunks = [chunk_name(c) for c in parse_ranges(args.chunks)] if args.chunks else None
-    workers = max(1, args.workers)
-    request = survey_request()
     if args.executor == "local":
-        executor = LocalExecutor(workers=workers, task=run_survey_job)
-    elif args.executor == "ray":
-        executor = RayExecutor(request=request, address=args.ray_address, workers=workers, task=run_survey_job)
+        executor = LocalExecutor(workers=max(1, args.workers), task=run_survey_job)
     else:
-        executor = SlurmExecutor(folder=str(Path(args.out) / "_slurm"), request=request,
-                                 partition=args.slurm_partition, cluster=args.slurm_cluster, task=run_survey_job)
+        executor = remote_executor(args, survey_request(), run_survey_job)
     s = run_survey(args.root, args.out, executor, chunks, step=args.step)
     print(f"surveyed {len(s['surveyed'])} chunk(s) ({s['rows']} rows, {s['unreadable']} unreadable stat "
           f"files), {len(s['skipped'])} already done -> {args.out}")

@@ -24,14 +24,26 @@ def _csv(text: str) -> list[str]:
     return [x.strip() for x in text.split(",") if x.strip()]
 
 
+def add_executor_arguments(p, workers_help: str = "parallel workers (local, ray)") -> None:
+    """The flags that pick and reach an executor (``executors.remote_executor`` reads them), shared by
+    every command that runs on one."""
+    p.add_argument("--executor", choices=["local", "ray", "slurm"], default="local")
+    p.add_argument("--workers", type=int, default=1, help=workers_help)
+    p.add_argument("--ray-address", help="join this Ray cluster ('auto' for the running one)")
+    p.add_argument("--retries", type=int, default=2, help="retries of a task whose worker died")
+    p.add_argument("--slurm-partition")
+    p.add_argument("--slurm-cluster", default=None,
+                   help="submitit cluster: default auto (Slurm), 'local' for local processes")
+    p.add_argument("--slurm-folder", help="submitit logs (default: OUT/_slurm when OUT is local)")
+
+
 def register(sub) -> None:
     p = sub.add_parser("build", help="build (or resume) a split from a recipe",
                        description="Build a split into OUT. Running it again resumes: finished "
                                    "shards are skipped, unfinished ones rebuilt.")
     p.add_argument("recipe", help="recipe YAML (e.g. recipes/smoke.yaml)")
     p.add_argument("--out", required=True, help="output folder or fsspec URL (s3://..., memory://...)")
-    p.add_argument("--executor", choices=["local", "ray", "slurm"], default="local")
-    p.add_argument("--workers", type=int, default=1, help="parallel shard workers (local, ray)")
+    add_executor_arguments(p, workers_help="parallel shard workers (local, ray)")
     p.add_argument("--threads", type=int, default=0,
                    help="render threads (CPUs) per worker or task (default: recipe's render.threads, "
                         "else cores / workers locally, resources.threads on ray and slurm)")
@@ -50,18 +62,12 @@ def register(sub) -> None:
                                          "the recipe hash, so a moved ABC folder resumes)")
     p.add_argument("--ids-file", help="the recipe's source.ids_file, from here")
     p.add_argument("--assets-cache", help="the recipe's assets.cache_dir, from here")
-    p.add_argument("--ray-address", help="join this Ray cluster ('auto' for the running one)")
     p.add_argument("--gpus", type=int, default=None,
                    help="GPUs per worker or task, rendered on with OptiX, else CUDA (default: recipe's "
                         "resources.gpus; 0 renders on the CPU)")
-    p.add_argument("--retries", type=int, default=2, help="retries of a shard whose worker died")
-    p.add_argument("--slurm-partition")
     p.add_argument("--time-min", "--slurm-time", dest="time_min", type=int, default=0,
                    help="Slurm time limit per shard task, minutes (default: recipe's resources.time_min); "
                         "a task reaching it is requeued and resumes from its checkpoints")
-    p.add_argument("--slurm-cluster", default=None,
-                   help="submitit cluster: default auto (Slurm), 'local' for local processes")
-    p.add_argument("--slurm-folder", help="submitit logs (default: OUT/_slurm when OUT is local)")
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=cmd_build)
 

@@ -269,6 +269,22 @@ class SlurmExecutor:
 
 # --- from the CLI ------------------------------------------------------------------------------
 
+def remote_executor(args, request: TaskRequest, task: Callable = run_shard_job):
+    """The Ray or Slurm executor (``args.executor``, flags of ``add_executor_arguments``) whose
+    tasks run ``task`` and ask ``request``."""
+    workers = max(1, args.workers)
+    if args.executor == "ray":
+        return RayExecutor(request=request, address=args.ray_address, workers=workers, retries=args.retries,
+                           task=task)
+    folder = args.slurm_folder
+    if folder is None:
+        if "://" in args.out:
+            raise BuildError("--executor slurm with a remote --out needs --slurm-folder for its logs")
+        folder = str(Path(args.out) / "_slurm")
+    return SlurmExecutor(folder=folder, request=request, partition=args.slurm_partition, retries=args.retries,
+                         cluster=args.slurm_cluster, task=task)
+
+
 def make_executor(args, recipe) -> tuple[object, int]:
     """The executor and render threads per shard job for ``build``'s parsed flags: the local pool
     splits this machine; Ray and Slurm ask the stated ``TaskRequest``."""
@@ -282,12 +298,4 @@ def make_executor(args, recipe) -> tuple[object, int]:
         return LocalExecutor(workers=workers, gpus=gpus), threads
     req = task_request(recipe, threads=args.threads, mem_gb=args.mem_gb, gpus=args.gpus,
                        time_min=args.time_min)
-    if args.executor == "ray":
-        return RayExecutor(request=req, address=args.ray_address, workers=workers, retries=args.retries), req.cpus
-    folder = args.slurm_folder
-    if folder is None:
-        if "://" in args.out:
-            raise BuildError("--executor slurm with a remote --out needs --slurm-folder for its logs")
-        folder = str(Path(args.out) / "_slurm")
-    return SlurmExecutor(folder=folder, request=req, partition=args.slurm_partition, retries=args.retries,
-                         cluster=args.slurm_cluster), req.cpus
+    return remote_executor(args, req), req.cpus
