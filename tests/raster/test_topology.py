@@ -11,7 +11,7 @@ import pytest
 from wireframe100k import layout
 from wireframe100k.errors import MaskError
 from wireframe100k.raster import curve_masks, scenes, write_model_masks
-from wireframe100k.raster.masks import PreparedCurves
+from wireframe100k.raster.masks import PreparedCurves, VisibilityTest
 from wireframe100k.recipe import MaskConfig
 
 CFG = MaskConfig()
@@ -45,9 +45,41 @@ def test_thin_parts_draw_no_hidden_curve_pixel_with_face_ids(part):
     # every visible piece is drawn, by its own mask or, for an edge within a pixel of another (the
     # two edges of a sub-pixel rim), by the other's
     assert face["missed_px"] - face["missed_covered_px"] < 1e-9
-    assert face["missed_px"] < 0.2 * face["visible_px"]
+    # and nearly all by its own: the outline test keeps the edges of sub-pixel rims (the sheet's
+    # 1 mm ones: 15 % of the visible length missed without it)
+    assert face["missed_px"] < 0.01 * face["visible_px"]
     # the depth-only test draws hidden curves behind outlines: the test can fail
     assert depth["hidden_pixels"] > 1000
+
+
+@pytest.mark.parametrize("dx", [0.05, 0.1, 0.2])
+def test_the_bottom_edge_of_a_wall_seen_edge_on_is_visible_beside_the_top_face(dx):
+    """A 7.4 cm block at 128 px, the camera a few degrees off the plane of its x = 0.5 wall: the
+    wall is a fraction of a pixel wide, so the pixels beside its bottom edge see the top face or
+    nothing. The outline test finds the edge outside the top face's outline (the ray casts agree:
+    all of it is visible); without it the face ids hide most of it."""
+    mesh, tface, curves, faces = scenes.prism([(-0.5, 0), (0.5, 0), (0.5, 0.074), (-0.5, 0.074)],
+                                              [(0, 1, 2, 3)], -0.45, 0.45)
+    assert faces[1] == (0, 1) and faces[2] == (1, 2)  # bottom and top edges of wall 1
+    cfg = MaskConfig(width_px=1.5)
+    prepared = PreparedCurves(curves, faces)
+    cam = scenes.camera(np.array([0.5 + dx, 2.0, 2.0]), np.zeros(3), 128, 128)
+    depth, face = scenes.face_ids(mesh, tface, cam)
+    test = VisibilityTest(cam, depth, cfg, face=face)
+    every = np.arange(len(prepared))
+    pts, owner, _ = prepared.sample(every, test.sample_spacing(prepared, every))
+    uv, z, inside = test.project(pts)
+    bottom = owner == 1
+    assert (inside & scenes.ray_visible(pts, cam.center, mesh, slack=1e-6))[bottom].all()
+    with_outlines = test.visible(uv, z, inside, prepared.faces[owner], owner)
+    without = test.visible(uv, z, inside, prepared.faces[owner])
+    assert with_outlines[bottom].mean() > 0.98
+    assert without[bottom].mean() < 0.75
+    vm = curve_masks(prepared, cam, depth, cfg, face=face)
+    assert vm.visible_fraction[1] > 0.98
+    errors = scenes.label_errors(vm.yx, vm.ids, curves, cam, mesh, cfg.width_px)
+    assert errors["hidden_pixels"] == 0
+    assert errors["missed_px"] - errors["missed_covered_px"] < 2.0
 
 
 def test_curves_without_faces_or_views_without_face_ids_get_the_depth_test():

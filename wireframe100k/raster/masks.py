@@ -29,7 +29,11 @@ Pipeline for one view (all curves at once, numpy):
    curve within about a pixel behind an outline, or within tol behind a surface, through). Where
    the 4 see no face of the object at all (a sample off every face: a sliver of the object too
    thin to cover a pixel centre, or nothing), the 4 x 4 pixels around decide the same way, and
-   where those see no face either, the depth test.
+   where those see no face either, the depth test. **Outline test**: where those pixels hide a
+   sample that passes the depth test, the curves decide within the pixel: the sample stays visible
+   when it lies outside the outline of every nearer face they see, i.e. an edge of that face runs
+   between the sample and those pixel centres (a wall seen edge-on: its bottom edge shows a
+   fraction of a pixel beside the top face's edge, whose pixels are all the cell sees).
 4. Draw: every pixel whose centre is within ``width_px / 2`` of a visible sample is in that curve's
    mask (samples < 0.5 px apart make this the pixels within width/2 of the visible curve, to
    0.03 px). Pixels are unique per curve and kept once per curve, so shared pixels repeat across ids.
@@ -65,6 +69,9 @@ _PIECES = 8
 MAX_CURVE_ID = np.iinfo(np.uint16).max
 # Padding of PreparedCurves.faces: no face id (face maps hold >= -1).
 _NO_FACE = -2
+# Reach of the outline test (``VisibilityTest._beside_occluders``), pixels: an outline between a
+# sample and a pixel centre of its cell crosses the segment between them, at most sqrt(2) long.
+_OUTLINE_PX = 1.5
 
 
 @dataclass(frozen=True)
@@ -269,6 +276,11 @@ class VisibilityTest:
         self.face = None if face is None else np.pad(check_face_ids(face, camera, where), 2, constant_values=-1)
         self.near_depth = None if face is None else np.pad(far, 2, constant_values=np.inf)  # same padding
 
+    def uses_outlines(self, prepared: PreparedCurves) -> bool:
+        """Whether the topological test applies to some of ``prepared`` here (a face-id map and
+        curves with faces): then ``visible`` takes every curve's samples, for the outline test."""
+        return self.face is not None and bool((prepared.faces >= 0).any())
+
     def project(self, points) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """uv (N, 2) pixels, camera z (N,), and in-frustum flags (N,) of world points (N, 3)."""
         w2c = np.asarray(self.camera.w2c, dtype=np.float64)
@@ -282,12 +294,14 @@ class VisibilityTest:
         inside = front & (u >= -0.5) & (u <= self.W - 0.5) & (v >= -0.5) & (v <= self.H - 0.5)
         return np.stack([u, v], axis=1), z, inside
 
-    def visible(self, uv: np.ndarray, z: np.ndarray, inside: np.ndarray, faces: np.ndarray | None = None
-                ) -> np.ndarray:
+    def visible(self, uv: np.ndarray, z: np.ndarray, inside: np.ndarray, faces: np.ndarray | None = None,
+                curve: np.ndarray | None = None) -> np.ndarray:
         """Visibility flags (N,) of projected samples (``inside`` from ``project``); ``faces`` (N, K)
         the B-rep faces of each sample's curve (``PreparedCurves.faces[owner]``) for the
         topological test, which applies to the samples of curves with faces in views with a
-        face-id map; the others get the depth test."""
+        face-id map; the others get the depth test. ``curve`` (N,): the curve of each sample (each
+        curve's samples contiguous and in order): the samples are then also the faces' outlines
+        for the outline test (``_beside_occluders``), so pass every curve of the model."""
         i = np.floor(np.where(inside, uv[:, 0], 0.0)).astype(np.int64) + 1
         j = np.floor(np.where(inside, uv[:, 1], 0.0)).astype(np.int64) + 1
         tol = self.tol_m + self.tol_px * z / self.f
@@ -313,7 +327,79 @@ class VisibilityTest:
         # then the depth test
         off = ~cell_any & np.where(wide_any, wide_own, depth_ok)
         topological = (faces >= 0).any(axis=1)
-        return inside & np.where(topological, (cell_own & ~behind) | off, depth_ok)
+        vis = inside & np.where(topological, (cell_own & ~behind) | off, depth_ok)
+        if curve is not None:
+            # in doubt where the pixels that hide the sample are next to an outline: other faces
+            # only in the cell; no face in it and other faces only in the 4 x 4; its own face in
+            # the cell but the nearest pixel centre on a nearer face
+            i0, j0 = i - 1, j - 1  # floor(u), floor(v)
+            two, four = np.arange(2), np.arange(-1, 3)
+            for doubt, di, dj in ((cell_any & ~cell_own, np.tile(two, 2), np.repeat(two, 2)),
+                                  (~cell_any & wide_any & ~wide_own, np.tile(four, 4), np.repeat(four, 4)),
+                                  (cell_own & behind, None, None)):
+                doubt = np.nonzero(doubt & inside & topological & depth_ok)[0]
+                if len(doubt) == 0:
+                    continue
+                if di is None:
+                    ci, cj = ni[doubt, None] - 2, nj[doubt, None] - 2
+                else:
+                    ci, cj = i0[doubt, None] + di, j0[doubt, None] + dj
+                vis[doubt] = self._beside_occluders(doubt, ci, cj, uv, z, tol, faces, curve, inside)
+        return vis
+
+    def _beside_occluders(self, doubt: np.ndarray, ci: np.ndarray, cj: np.ndarray, uv: np.ndarray,
+                          z: np.ndarray, tol: np.ndarray, faces: np.ndarray, curve: np.ndarray,
+                          inside: np.ndarray) -> np.ndarray:
+        """The outline test, for samples ``doubt`` (D,) that pass the depth test but are hidden by
+        the face ids of pixel centres ``ci``, ``cj`` (D, P) around them (other faces only in the
+        cell, or the nearest pixel centre on a nearer face): the sample runs beside those faces'
+        outlines, and whether it is behind them is decided within the pixel. Exactly, from the
+        curves: a pixel whose face is nearer than z + tol (it could hide the sample) is *cut
+        away* when an edge of that face (a curve with that face, whose other faces are the
+        sample's own) passes near the sample (within ``_OUTLINE_PX``, or the farthest pixel
+        centre), and the pixel centre and the sample lie on opposite sides of the edge's tangent
+        line at its sample nearest to the sample. The sample is visible when every such pixel is
+        cut away: it lies outside each nearer face's outline (a wall seen edge-on, whose bottom
+        edge shows a fraction of a pixel beside the top face's edge), not inside it (the hidden
+        bottom edge of a thin plate, just inside the top face's outline). Returns (D,) flags."""
+        from scipy.spatial import cKDTree
+
+        reach = max(_OUTLINE_PX, float(np.sqrt(((np.stack([ci, cj], axis=-1) - uv[doubt][:, None]) ** 2
+                                                 ).sum(axis=-1)).max()))
+        fid = self.face[cj + 2, ci + 2]
+        own = (fid[..., None] == faces[doubt][:, None, :]).any(axis=2)
+        occluder = (fid >= 0) & ~own & (self.near_depth[cj + 2, ci + 2] < (z + tol)[doubt, None])
+        cut = ~occluder
+        # edges of the occluding faces, in the frustum
+        wanted = np.unique(fid[occluder])
+        edge = np.nonzero(inside & np.isin(faces, wanted).any(axis=1))[0]
+        if len(edge):
+            pairs = cKDTree(uv[edge]).query_ball_point(uv[doubt], reach)
+            n = np.repeat(np.arange(len(doubt)), [len(p) for p in pairs])
+            e = edge[np.concatenate([np.asarray(p, dtype=np.int64) for p in pairs])] if len(n) else n
+            # the edge's tangent from its neighbours on the same curve
+            prev = np.where((e > 0) & (curve[np.maximum(e - 1, 0)] == curve[e]), e - 1, e)
+            nxt = np.where((e + 1 < len(curve)) & (curve[np.minimum(e + 1, len(curve) - 1)] == curve[e]), e + 1, e)
+            t = uv[nxt] - uv[prev]
+            dist = np.linalg.norm(uv[e] - uv[doubt][n], axis=1)
+            order = np.argsort(dist, kind="stable")
+            n, e, t = n[order], e[order], t[order]
+            side_p = t[:, 0] * (uv[doubt][n, 1] - uv[e, 1]) - t[:, 1] * (uv[doubt][n, 0] - uv[e, 0])
+            # an edge whose other faces are the sample's own: what lies between it and the sample
+            # is the sample's own face (a sub-pixel strip of it), not another face that could
+            # hide the sample (a sheet seen edge-on in front of it)
+            mine = faces[doubt][n]
+            for k in range(ci.shape[1]):
+                # the nearest such edge sample of the pixel's face, per doubtful sample
+                ef = faces[e]
+                match = occluder[n, k] & (ef == fid[n, k][:, None]).any(axis=1) & (
+                    (ef == fid[n, k][:, None]) | (ef < 0) | (ef[:, :, None] == mine[:, None, :]).any(axis=2)
+                ).all(axis=1)
+                nk, first = np.unique(n[match], return_index=True)
+                m = np.nonzero(match)[0][first]
+                side_c = t[m, 0] * (cj[nk, k] - uv[e[m], 1]) - t[m, 1] * (ci[nk, k] - uv[e[m], 0])
+                cut[nk, k] |= side_p[m] * side_c < 0
+        return cut.all(axis=1)
 
     def sample_spacing(self, prepared: PreparedCurves, index: np.ndarray) -> np.ndarray:
         """World spacing (C, ``_PIECES``) on equal-length pieces of curves ``index`` that keeps
@@ -369,13 +455,15 @@ def curve_masks(curves, camera: Camera, depth, cfg: MaskConfig | None = None,
     W, H = test.W, test.H
     sel = prepared.subset(cfg.curves)
     ids = prepared.ids[sel]
-    everything = np.arange(len(prepared)) if with_stats else sel
+    # the outline test needs every edge of the faces, selected or not
+    outlines = test.uses_outlines(prepared)
+    everything = np.arange(len(prepared)) if with_stats or outlines else sel
     if len(everything) == 0:
         return ViewMasks(np.zeros((0, 2), np.uint16), np.zeros(0, np.uint16), {}, {}, W, H,
                          curve_stats(prepared, everything, *([np.zeros(0)] * 3), cfg) if with_stats else None)
     pts, owner, weight = prepared.sample(everything, test.sample_spacing(prepared, everything))
     uv, z, inside = test.project(pts)
-    vis = test.visible(uv, z, inside, prepared.faces[everything][owner])
+    vis = test.visible(uv, z, inside, prepared.faces[everything][owner], owner if outlines else None)
     # visible share of the in-frustum length (pieces differ in spacing: weigh samples by the
     # length they stand for; a zero-length curve, all weights 0, by its one sample)
     weight = np.where(prepared.lengths[everything][owner] > 0, weight, 1.0)

@@ -172,9 +172,17 @@ def undrawn_length(prepared: PreparedCurves, camera: Camera, depth, yx, ids, cfg
     sel = prepared.subset("sharp")
     if len(sel) == 0:
         return 0.0, 0.0
-    pts, owner, weight = prepared.sample(sel, test.sample_spacing(prepared, sel))
+    # as curve_masks: every curve sampled where the outline test needs their edges
+    outlines = test.uses_outlines(prepared)
+    everything = np.arange(len(prepared)) if outlines else sel
+    pts, owner, weight = prepared.sample(everything, test.sample_spacing(prepared, everything))
     uv, z, inside = test.project(pts)
-    vis = test.visible(uv, z, inside, prepared.faces[sel][owner])
+    vis = test.visible(uv, z, inside, prepared.faces[everything][owner], owner if outlines else None)
+    # keep the sharp curves' samples, ``owner`` renumbered into ``sel``
+    row = np.full(len(prepared), -1, dtype=np.int64)
+    row[sel] = np.arange(len(sel))
+    mine = row[everything][owner] >= 0
+    uv, vis, weight, owner = uv[mine], vis[mine], weight[mine], row[everything][owner[mine]]
     W, H = test.W, test.H
     counts = np.bincount(_stamp(uv[vis], owner[vis], cfg.width_px / 2.0, W, H) // (H * W),
                          minlength=len(sel))
