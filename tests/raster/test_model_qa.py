@@ -145,6 +145,40 @@ def test_qa_view_figures_see_shifted_and_missing_labels():
     assert abs(missing["undrawn_share"] - good["undrawn_share"] - frac) < 0.02 * frac
 
 
+def test_a_shallow_crease_is_reported_not_failed_by_the_discontinuity_share():
+    """A roof whose ridge is a 15 deg crease: sharp for the geometric test (> 10 deg), too shallow
+    for the crease test (20 deg). Its label is right, yet none of its pixels is near a detected
+    discontinuity, which fails the gate; told apart by its recorded dihedral, it is reported."""
+    import math
+
+    from wireframe100k.curves import CurvesDocument
+    from wireframe100k.raster import prepare_curves
+
+    h = 0.5 * math.tan(math.radians(7.5))  # two slopes of 7.5 deg
+    mesh, tface, curves, faces = scenes.prism([(-0.5, 0), (0.5, 0), (0.5, 0.2), (0, 0.2 + h), (-0.5, 0.2)],
+                                              [(0, 1, 2, 4), (4, 2, 3, 3)], -0.4, 0.4)
+    ridge = 3
+    assert faces[ridge] == (2, 3)
+    sharpness = {ridge: {"test": "dihedral", "dihedral_deg": [15.0, 15.0, 15.0]},
+                 2: {"test": "dihedral", "dihedral_deg": [82.5, 82.5, 82.5]},
+                 0: {"test": "boundary", "dihedral_deg": None}}
+    doc = CurvesDocument(model_id="roof", curves=curves, faces=faces, sharpness=sharpness, sharp_angle_deg=10.0)
+    assert qa.shallow_crease_ids(doc, CFG.qa_crease_deg) == [ridge]
+    cam = scenes.camera(np.array([1.6, -2.0, 1.8]), np.array([0, 0, 0.15]), 256, 256)
+    depth, face = scenes.face_ids(mesh, tface, cam)
+    vm = curve_masks(doc, cam, depth, CFG, face=face)
+    assert vm.visible_fraction[ridge] == 1.0 and vm.visible[ridge] > 100
+    pc = prepare_curves(doc)
+    every = qa.qa_view(pc, cam, depth, vm.yx, vm.ids, CFG, face=face)
+    told = qa.qa_view(pc, cam, depth, vm.yx, vm.ids, CFG, face=face, shallow_ids=[ridge])
+    # the ridge's pixels are all away from detected discontinuities: with them the view fails
+    assert every["discontinuity_share"] < CFG.qa_min_discontinuity_share
+    assert told["shallow_pixels"] == vm.visible[ridge]
+    assert told["discontinuity_pixels"] == len(vm.ids) - vm.visible[ridge]
+    assert told["discontinuity_share"] == 1.0
+    assert told["reprojection_median_rel"] < 0.01  # and they lift onto their curves
+
+
 def test_qa_model_summarize_and_single_view_curves(models):
     for m in ("plate", "step"):
         write_model_masks(models / m, CFG)

@@ -207,16 +207,21 @@ def undrawn_length(prepared: PreparedCurves, camera: Camera, depth, yx, ids, cfg
 
 
 def qa_view(prepared: PreparedCurves, camera: Camera, depth, yx, ids, cfg: MaskConfig,
-            where: str = "depth", face=None) -> dict:
-    """QA figures of one view (JSON-able): ``pixels``, ``curves``, ``discontinuity_share``,
-    ``undrawn_m``, ``visible_m``, ``undrawn_share``, ``reprojection_median_px`` and
-    ``reprojection_median_rel`` (see ``reprojection_error``)."""
+            where: str = "depth", face=None, shallow_ids=()) -> dict:
+    """QA figures of one view (JSON-able): ``pixels``, ``curves``, ``discontinuity_share`` (of the
+    ``discontinuity_pixels``: the mask pixels not on the curves ``shallow_ids``, creases too shallow
+    for the crease test, see ``shallow_crease_ids``), ``shallow_pixels``, ``undrawn_m``,
+    ``visible_m``, ``undrawn_share``, ``reprojection_median_px`` and ``reprojection_median_rel``
+    (see ``reprojection_error``)."""
     depth = np.asarray(depth, dtype=np.float32)
     disc = discontinuity_map(depth, camera, cfg.qa_depth_jump, cfg.qa_crease_deg)
-    share, n = discontinuity_share(yx, disc, cfg.width_px)
+    yx, ids = np.asarray(yx), np.asarray(ids)
+    checked = ~np.isin(ids.astype(np.int64), np.asarray(list(shallow_ids), dtype=np.int64))
+    share, n_checked = discontinuity_share(yx[checked], disc, cfg.width_px)
     undrawn, visible = undrawn_length(prepared, camera, depth, yx, ids, cfg, where, face)
     rep = reprojection_error(yx, ids, depth, camera, prepared)
-    return {"pixels": n, "curves": int(len(np.unique(ids))), "discontinuity_share": share,
+    return {"pixels": int(len(yx)), "curves": int(len(np.unique(ids))), "discontinuity_share": share,
+            "discontinuity_pixels": n_checked, "shallow_pixels": int(len(yx) - n_checked),
             "undrawn_m": undrawn, "visible_m": visible,
             "undrawn_share": undrawn / visible if visible > 0 else 0.0,
             # None, not NaN, where no pixel lifts: the figures go into JSON records
@@ -286,6 +291,16 @@ def reference_figures(doc, mesh, views, cfg: MaskConfig) -> dict:
             "visible_undrawn_share": tot["undrawn_px"] / vis if vis > 0 else 0.0}
 
 
+def shallow_crease_ids(doc, crease_deg: float) -> list[int]:
+    """Ids of the curves the geometry measured as creases shallower than ``crease_deg`` (the
+    discontinuity map's ``qa_crease_deg``): a largest dihedral below it, from ``curves.json``
+    ``sharpness`` (test "dihedral"). The crease test cannot see them: their mask pixels are near a
+    discontinuity only where the curve is also an outline, however right the label, so the
+    discontinuity share leaves them out and QA reports their share instead."""
+    return sorted(cid for cid, sh in doc.sharpness.items() if sh.get("test") == "dihedral"
+                  and sh["dihedral_deg"] is not None and sh["dihedral_deg"][2] < crease_deg)
+
+
 def near_threshold_ids(doc) -> list[int]:
     """Ids of the curves whose largest dihedral angle is within ``NEAR_THRESHOLD_DEG`` of the
     document's ``sharp_angle_deg`` ([] where the document has no angles or no threshold)."""
@@ -328,9 +343,11 @@ def qa_model(source, cfg: MaskConfig | None = None) -> dict:
     cfg = MaskConfig() if cfg is None else cfg
     model_id, doc, views = _model_views(source)
     prepared = prepare_curves(doc)
+    shallow = shallow_crease_ids(doc, cfg.qa_crease_deg)
     per_view, seen, kept = [], {}, []
     for i, camera, depth, yx, ids, face in views:
-        q = qa_view(prepared, camera, depth, yx, ids, cfg, where=f"{model_id} view {i}", face=face)
+        q = qa_view(prepared, camera, depth, yx, ids, cfg, where=f"{model_id} view {i}", face=face,
+                    shallow_ids=shallow)
         per_view.append({"index": int(i), **q})
         kept.append((int(i), camera, yx, ids))
         for cid in np.unique(ids):
@@ -343,12 +360,15 @@ def qa_model(source, cfg: MaskConfig | None = None) -> dict:
            else {"reference_views": [], "reference_visible_px": 0.0, "hidden_drawn_px": 0.0,
                  "visible_undrawn_px": 0.0, "hidden_drawn_share": None, "visible_undrawn_share": None})
     px = sum(v["pixels"] for v in per_view)
+    checked = sum(v["discontinuity_pixels"] for v in per_view)
     vis_m = sum(v["visible_m"] for v in per_view)
     worst = sorted(per_view, key=lambda v: (v["discontinuity_share"], -v["undrawn_share"]))[:_WORST]
     return {
         "model_id": model_id, "views": len(per_view), "pixels": int(px),
-        "discontinuity_share": (sum(v["discontinuity_share"] * v["pixels"] for v in per_view) / px
-                                if px else 1.0),
+        "discontinuity_share": (sum(v["discontinuity_share"] * v["discontinuity_pixels"] for v in per_view)
+                                / checked if checked else 1.0),
+        "discontinuity_pixels": int(checked),
+        "shallow_crease_curves": shallow, "shallow_crease_pixels": int(px - checked),
         "undrawn_share": sum(v["undrawn_m"] for v in per_view) / vis_m if vis_m > 0 else 0.0,
         **{k: _median([v[k] for v in per_view]) for k in ("reprojection_median_px", "reprojection_median_rel")},
         "single_view_curves": sorted(c for c, n in seen.items() if n == 1),
@@ -371,6 +391,9 @@ def summarize(models: Iterable[dict], cfg: MaskConfig | None = None) -> dict:
     cfg = MaskConfig() if cfg is None else cfg
     models = list(models)
     px = sum(m["pixels"] for m in models)
+    # records written before shallow creases were told apart checked every pixel
+    checked = {id(m): m.get("discontinuity_pixels", m["pixels"]) for m in models}
+    n_checked = sum(checked.values())
     vis = sum(v["visible_m"] for m in models for v in m["per_view"])
     undrawn = sum(v["undrawn_m"] for m in models for v in m["per_view"])
     views = [{"model_id": m["model_id"], "index": v["index"], "discontinuity_share": v["discontinuity_share"],
@@ -378,8 +401,9 @@ def summarize(models: Iterable[dict], cfg: MaskConfig | None = None) -> dict:
              for m in models for v in m["per_view"]]
     out = {
         "models": len(models), "views": len(views), "pixels": int(px),
-        "discontinuity_share": (sum(m["discontinuity_share"] * m["pixels"] for m in models) / px
-                                if px else 1.0),
+        "discontinuity_share": (sum(m["discontinuity_share"] * checked[id(m)] for m in models) / n_checked
+                                if n_checked else 1.0),
+        "shallow_crease_share": (px - n_checked) / px if px else 0.0,
         "undrawn_share": undrawn / vis if vis > 0 else 0.0,
         **{k: _median([m[k] for m in models]) for k in ("reprojection_median_px", "reprojection_median_rel")},
         "single_view_curves": sum(len(m["single_view_curves"]) for m in models),
@@ -388,6 +412,7 @@ def summarize(models: Iterable[dict], cfg: MaskConfig | None = None) -> dict:
         **_reference_summary(models),
         "worst_views": sorted(views, key=lambda v: (v["discontinuity_share"], -v["undrawn_share"]))[:_WORST],
         "thresholds": {"min_discontinuity_share": cfg.qa_min_discontinuity_share,
+                       "crease_deg": cfg.qa_crease_deg,
                        "max_undrawn_share": cfg.qa_max_undrawn_share,
                        "max_reprojection_px": cfg.qa_max_reprojection_px,
                        "max_hidden_drawn_share": cfg.qa_max_hidden_drawn_share,
@@ -444,6 +469,8 @@ def format_summary(summary: dict) -> str:
              f"(of {s['curves_seen']} model-curves seen)",
              f"  {'on curves near the sharp threshold':<34}{s['near_threshold_share']:>10.4f}  "
              f"(largest dihedral within {NEAR_THRESHOLD_DEG:g} deg of it)",
+             f"  {'on creases the crease test misses':<34}{s['shallow_crease_share']:>10.4f}  "
+             f"(largest dihedral < {s['thresholds']['crease_deg']:g} deg; not in the discontinuity share)",
              f"  {'drawn but hidden (exact rays)':<34}{format_figure(s['hidden_drawn_share'], 4)}  "
              f"<= {s['thresholds']['max_hidden_drawn_share']}",
              f"  {'visible but undrawn (exact rays)':<34}{format_figure(s['visible_undrawn_share'], 4)}  "
