@@ -364,8 +364,8 @@ class VisibilityTest:
         bottom edge of a thin plate, just inside the top face's outline). Returns (D,) flags."""
         from scipy.spatial import cKDTree
 
-        reach = max(_OUTLINE_PX, float(np.sqrt(((np.stack([ci, cj], axis=-1) - uv[doubt][:, None]) ** 2
-                                                 ).sum(axis=-1)).max()))
+        farthest = np.hypot(ci - uv[doubt, 0, None], cj - uv[doubt, 1, None]).max()
+        reach = max(_OUTLINE_PX, float(farthest))
         fid = self.face[cj + 2, ci + 2]
         own = (fid[..., None] == faces[doubt][:, None, :]).any(axis=2)
         occluder = (fid >= 0) & ~own & (self.near_depth[cj + 2, ci + 2] < (z + tol)[doubt, None])
@@ -388,13 +388,12 @@ class VisibilityTest:
             # an edge whose other faces are the sample's own: what lies between it and the sample
             # is the sample's own face (a sub-pixel strip of it), not another face that could
             # hide the sample (a sheet seen edge-on in front of it)
-            mine = faces[doubt][n]
+            ef = faces[e]
+            own_or_none = (ef < 0) | (ef[:, :, None] == faces[doubt][n][:, None, :]).any(axis=2)
             for k in range(ci.shape[1]):
                 # the nearest such edge sample of the pixel's face, per doubtful sample
-                ef = faces[e]
-                match = occluder[n, k] & (ef == fid[n, k][:, None]).any(axis=1) & (
-                    (ef == fid[n, k][:, None]) | (ef < 0) | (ef[:, :, None] == mine[:, None, :]).any(axis=2)
-                ).all(axis=1)
+                of_pixel = ef == fid[n, k][:, None]
+                match = occluder[n, k] & of_pixel.any(axis=1) & (of_pixel | own_or_none).all(axis=1)
                 nk, first = np.unique(n[match], return_index=True)
                 m = np.nonzero(match)[0][first]
                 side_c = t[m, 0] * (cj[nk, k] - uv[e[m], 1]) - t[m, 1] * (ci[nk, k] - uv[e[m], 0])
