@@ -392,8 +392,8 @@ def summarize(models: Iterable[dict], cfg: MaskConfig | None = None) -> dict:
     models = list(models)
     px = sum(m["pixels"] for m in models)
     # records written before shallow creases were told apart checked every pixel
-    checked = {id(m): m.get("discontinuity_pixels", m["pixels"]) for m in models}
-    n_checked = sum(checked.values())
+    checked = [m.get("discontinuity_pixels", m["pixels"]) for m in models]
+    n_checked = sum(checked)
     vis = sum(v["visible_m"] for m in models for v in m["per_view"])
     undrawn = sum(v["undrawn_m"] for m in models for v in m["per_view"])
     views = [{"model_id": m["model_id"], "index": v["index"], "discontinuity_share": v["discontinuity_share"],
@@ -401,7 +401,7 @@ def summarize(models: Iterable[dict], cfg: MaskConfig | None = None) -> dict:
              for m in models for v in m["per_view"]]
     out = {
         "models": len(models), "views": len(views), "pixels": int(px),
-        "discontinuity_share": (sum(m["discontinuity_share"] * checked[id(m)] for m in models) / n_checked
+        "discontinuity_share": (sum(m["discontinuity_share"] * n for m, n in zip(models, checked)) / n_checked
                                 if n_checked else 1.0),
         "shallow_crease_share": (px - n_checked) / px if px else 0.0,
         "undrawn_share": undrawn / vis if vis > 0 else 0.0,
