@@ -36,6 +36,32 @@ def member_hashes(split: Path, suffixes=None) -> dict[str, str]:
     return out
 
 
+def tiny_step_recipe(path, *, name: str, seed: int, models_per_shard: int, cad_timeout_s: float | None = None
+                     ) -> str:
+    """A recipe of the STEP files in ``path`` with tiny renders (2 views at 24 x 24, 1 sample):
+    for tests of which models end up where, not of the pictures."""
+    cad = "" if cad_timeout_s is None else f"cad:\n  timeout_s: {cad_timeout_s:g}\n"
+    return f"""name: {name}
+seed: {seed}
+source:
+  kind: step_dir
+  path: {path}
+{cad}views:
+  count: 2
+  width: 24
+  height: 24
+render:
+  samples: 1
+  adaptive_threshold: 0.0
+  max_bounces: 0
+masks:
+  width_px: 1.0
+  min_visible_px: 1
+shards:
+  models_per_shard: {models_per_shard}
+"""
+
+
 # What docs/format.md section 4 promises to be byte-identical on a rebuild.
 DETERMINISTIC = ("curves.json", "scene.json", "curves.npz", "view.json")
 

@@ -8,30 +8,9 @@ import shutil
 
 import pytest
 
-from .conftest import SMOKE, cli
+from .conftest import SMOKE, cli, tiny_step_recipe
 
 pytestmark = pytest.mark.slow
-
-# Tiny renders: what is tested is which models end up where, not the pictures.
-TINY = """name: identity
-seed: 3
-source:
-  kind: step_dir
-  path: {path}
-views:
-  count: 2
-  width: 24
-  height: 24
-render:
-  samples: 1
-  adaptive_threshold: 0.0
-  max_bounces: 0
-masks:
-  width_px: 1.0
-  min_visible_px: 1
-shards:
-  models_per_shard: 1
-"""
 
 
 def _packed(split) -> list[str]:
@@ -51,7 +30,7 @@ def test_moved_source_resumes_and_changed_listing_rebuilds_exactly_its_shards(tm
     for name, seed in (("a", 1), ("b", 2), ("c", 4)):
         generate_step(seed, src / f"{name}.step")
     recipe = tmp_path / "r.yaml"
-    recipe.write_text(TINY.format(path=src))
+    recipe.write_text(tiny_step_recipe(src, name="identity", seed=3, models_per_shard=1))
     out = tmp_path / "split"
     cli("build", recipe, "--out", out, "--no-progress")
     assert _packed(out) == ["a", "b", "c"]
@@ -66,7 +45,7 @@ def test_moved_source_resumes_and_changed_listing_rebuilds_exactly_its_shards(tm
     assert _mtimes(out) == first
     # ... while a content setting still makes it another recipe
     changed = tmp_path / "r2.yaml"
-    changed.write_text(TINY.format(path=moved).replace("seed: 3", "seed: 4"))
+    changed.write_text(tiny_step_recipe(moved, name="identity", seed=4, models_per_shard=1))
     p = cli("build", changed, "--out", out, "--no-progress", check=False)
     assert p.returncode == 2 and "built from another recipe" in p.stderr
 

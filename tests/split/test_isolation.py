@@ -13,31 +13,9 @@ import pytest
 from tests.cad.faulty_steps import write_tessellated_step, write_unmeshable_step
 from wireframe100k.cad.worker import TEST_FAULT_ENV
 
-from .conftest import cli
+from .conftest import cli, tiny_step_recipe
 
 pytestmark = pytest.mark.slow
-
-RECIPE = """name: isolation
-seed: 5
-source:
-  kind: step_dir
-  path: {path}
-cad:
-  timeout_s: 8
-views:
-  count: 2
-  width: 24
-  height: 24
-render:
-  samples: 1
-  adaptive_threshold: 0.0
-  max_bounces: 0
-masks:
-  width_px: 1.0
-  min_visible_px: 1
-shards:
-  models_per_shard: 4
-"""
 
 
 def _failures(out) -> dict[str, dict]:
@@ -58,7 +36,7 @@ def test_crash_and_hang_are_contained_then_retried(tmp_path):
     write_unmeshable_step(src / "hole.step")
     write_tessellated_step(src / "tess.step")
     recipe = tmp_path / "r.yaml"
-    recipe.write_text(RECIPE.format(path=src))
+    recipe.write_text(tiny_step_recipe(src, name="isolation", seed=5, models_per_shard=4, cad_timeout_s=8))
     out = tmp_path / "split"
     # shards: [a, crash, hang, hole] [tess, z]; the hook is read only in the CAD child
     env = {**os.environ, TEST_FAULT_ENV: "segv=crash;hang=hang"}
