@@ -319,11 +319,10 @@ class MaskConfig(_Section):
                                     "exact ray casts of curve points on the mesh (evenly spaced; 0 = none)")
     qa_max_hidden_drawn_share: float = Field(default=0.02, ge=0, le=1, description="label QA fails above this "
                                              "share of the reference's visible length drawn where curves are "
-                                             "hidden (measured 0.4-1.1 % on rendered parts at 128-256 px)")
+                                             "hidden (measured 0.3-1.1 % on rendered parts at 128-256 px)")
     qa_max_visible_undrawn_share: float = Field(default=0.02, ge=0, le=1, description="label QA fails above "
                                                 "this share of the reference's visible length left undrawn "
-                                                "(measured 1.4 % on the demo split at 128 px: silhouettes whose "
-                                                "own faces are thinner than a pixel)")
+                                                "(measured 0.01 % on the demo split at 128 px)")
 
 
 class ShardConfig(_Section):
