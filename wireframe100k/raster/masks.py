@@ -164,6 +164,13 @@ class PreparedCurves:
             return np.arange(len(self.ids))
         raise MaskError(f"masks.curves must be 'sharp', 'non_seam' or 'all', got {which!r}")
 
+    def positions(self, index: np.ndarray) -> np.ndarray:
+        """(C,) int64: the position of each curve in ``index`` (indices into ``ids``), -1 for the
+        curves not in it."""
+        row = np.full(len(self.ids), -1, dtype=np.int64)
+        row[index] = np.arange(len(index))
+        return row
+
     def piece_points(self, index: np.ndarray, pieces: int) -> np.ndarray:
         """Points (C, pieces + 1, 3) at equal arc-length fractions 0, 1/pieces, ..., 1 of curves ``index``."""
         frac = np.linspace(0.0, 1.0, pieces + 1)
@@ -364,32 +371,31 @@ class VisibilityTest:
         bottom edge of a thin plate, just inside the top face's outline). Returns (D,) flags."""
         from scipy.spatial import cKDTree
 
-        farthest = np.hypot(ci - uv[doubt, 0, None], cj - uv[doubt, 1, None]).max()
-        reach = max(_OUTLINE_PX, float(farthest))
+        p, own_faces = uv[doubt], faces[doubt]
+        reach = max(_OUTLINE_PX, float(np.hypot(ci - p[:, 0, None], cj - p[:, 1, None]).max()))
         fid = self.face[cj + 2, ci + 2]
-        own = (fid[..., None] == faces[doubt][:, None, :]).any(axis=2)
+        own = (fid[..., None] == own_faces[:, None, :]).any(axis=2)
         occluder = (fid >= 0) & ~own & (self.near_depth[cj + 2, ci + 2] < (z + tol)[doubt, None])
         cut = ~occluder
         # edges of the occluding faces, in the frustum
         wanted = np.unique(fid[occluder])
         edge = np.nonzero(inside & np.isin(faces, wanted).any(axis=1))[0]
         if len(edge):
-            pairs = cKDTree(uv[edge]).query_ball_point(uv[doubt], reach)
+            pairs = cKDTree(uv[edge]).query_ball_point(p, reach)
             n = np.repeat(np.arange(len(doubt)), [len(p) for p in pairs])
             e = edge[np.concatenate([np.asarray(p, dtype=np.int64) for p in pairs])] if len(n) else n
             # the edge's tangent from its neighbours on the same curve
             prev = np.where((e > 0) & (curve[np.maximum(e - 1, 0)] == curve[e]), e - 1, e)
             nxt = np.where((e + 1 < len(curve)) & (curve[np.minimum(e + 1, len(curve) - 1)] == curve[e]), e + 1, e)
             t = uv[nxt] - uv[prev]
-            dist = np.linalg.norm(uv[e] - uv[doubt][n], axis=1)
-            order = np.argsort(dist, kind="stable")
+            order = np.argsort(np.linalg.norm(uv[e] - p[n], axis=1), kind="stable")
             n, e, t = n[order], e[order], t[order]
-            side_p = t[:, 0] * (uv[doubt][n, 1] - uv[e, 1]) - t[:, 1] * (uv[doubt][n, 0] - uv[e, 0])
+            side_p = t[:, 0] * (p[n, 1] - uv[e, 1]) - t[:, 1] * (p[n, 0] - uv[e, 0])
             # an edge whose other faces are the sample's own: what lies between it and the sample
             # is the sample's own face (a sub-pixel strip of it), not another face that could
             # hide the sample (a sheet seen edge-on in front of it)
             ef = faces[e]
-            own_or_none = (ef < 0) | (ef[:, :, None] == faces[doubt][n][:, None, :]).any(axis=2)
+            own_or_none = (ef < 0) | (ef[:, :, None] == own_faces[n][:, None, :]).any(axis=2)
             for k in range(ci.shape[1]):
                 # the nearest such edge sample of the pixel's face, per doubtful sample
                 of_pixel = ef == fid[n, k][:, None]
@@ -470,11 +476,10 @@ def curve_masks(curves, camera: Camera, depth, cfg: MaskConfig | None = None,
     l_vis = np.bincount(owner, weights=weight * vis, minlength=len(everything))
     frac = np.where(l_in > 0, l_vis / np.where(l_in > 0, l_in, 1.0), 0.0)
 
-    # pixels of the selected curves only: ``row`` maps a sample's curve to its place in ``sel``
-    row = np.full(len(prepared), -1, dtype=np.int64)
-    row[sel] = np.arange(len(sel))
-    drawn = vis & (row[everything][owner] >= 0)
-    keys = _stamp(uv[drawn], row[everything][owner[drawn]], cfg.width_px / 2.0, W, H)
+    # pixels of the selected curves only: ``row``, each sample's curve's place in ``sel``
+    row = prepared.positions(sel)[everything][owner]
+    drawn = vis & (row >= 0)
+    keys = _stamp(uv[drawn], row[drawn], cfg.width_px / 2.0, W, H)
     k = keys // (H * W)
     counts = np.bincount(k, minlength=len(sel))
     keep = counts >= cfg.min_visible_px
@@ -485,13 +490,11 @@ def curve_masks(curves, camera: Camera, depth, cfg: MaskConfig | None = None,
     visible = {int(ids[q]): int(counts[q]) for q in np.nonzero(keep & (counts > 0))[0]}
     at = np.searchsorted(everything, sel)  # each selected curve's place in ``everything``
     fractions = {int(ids[q]): float(frac[at[q]]) for q in range(len(sel))}
-    stats = None
+    stats = polylines = None
     if with_stats:
         pixels = np.zeros(len(prepared), dtype=np.int64)
         pixels[sel] = counts
         stats = curve_stats(prepared, everything, l_in, l_vis, pixels, cfg)
-    polylines = None
-    if with_stats:
         kept_curve = np.zeros(len(prepared), dtype=bool)
         kept_curve[sel[keep & (counts > 0)]] = True
         mine = kept_curve[everything][owner]

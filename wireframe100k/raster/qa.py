@@ -179,10 +179,9 @@ def undrawn_length(prepared: PreparedCurves, camera: Camera, depth, yx, ids, cfg
     uv, z, inside = test.project(pts)
     vis = test.visible(uv, z, inside, prepared.faces[everything][owner], owner if outlines else None)
     # keep the sharp curves' samples, ``owner`` renumbered into ``sel``
-    row = np.full(len(prepared), -1, dtype=np.int64)
-    row[sel] = np.arange(len(sel))
-    mine = row[everything][owner] >= 0
-    uv, vis, weight, owner = uv[mine], vis[mine], weight[mine], row[everything][owner[mine]]
+    row = prepared.positions(sel)[everything][owner]
+    mine = row >= 0
+    uv, vis, weight, owner = uv[mine], vis[mine], weight[mine], row[mine]
     W, H = test.W, test.H
     counts = np.bincount(_stamp(uv[vis], owner[vis], cfg.width_px / 2.0, W, H) // (H * W),
                          minlength=len(sel))
