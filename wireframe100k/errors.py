@@ -41,9 +41,6 @@ def _rebuild(cls, message, path, stage, kind="error"):
 class RecipeError(WireframeError):
     stage = "recipe"
 
-    def __init__(self, message: str, *, path=None, stage: str | None = None, kind: str | None = None):
-        super().__init__(message, path=path, stage=stage, kind=kind)
-
 
 class CadError(WireframeError):
     """A CAD input (STEP, features YAML, mesh) cannot be read or has nothing to use."""

@@ -31,9 +31,6 @@ from ..curves import BezierChain, Curve, Ellipse, Line
 from ..errors import CadError
 from .bezier import BezierFitError, bezier_chain
 
-# ABC curve type -> the OCCT curve kind of brep.curve_kind (None: anything that is not basic).
-ABC_KINDS = {"Line": "line", "Circle": "circle", "Ellipse": "ellipse", "BSpline": "bspline"}
-
 _TOP_KEY = re.compile(r"^[A-Za-z_]\w*:", re.M)
 
 
@@ -67,11 +64,6 @@ def read_features(path) -> list[dict]:
 
 def _one_line(e: Exception) -> str:
     return " ".join(str(e).split())
-
-
-def abc_kind(entry: dict) -> str | None:
-    """The OCCT curve kind an ABC entry corresponds to (None for Other / offset / ...)."""
-    return ABC_KINDS.get(entry.get("type"))
 
 
 def abc_sharp(curves: list[dict], path=None) -> list[bool]:

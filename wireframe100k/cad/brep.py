@@ -39,8 +39,6 @@ from OCP.BRepBndLib import BRepBndLib
 from OCP.BRepLib import BRepLib_ToolTriangulatedShape
 from OCP.BRepMesh import BRepMesh_IncrementalMesh
 from OCP.GeomAbs import (
-    GeomAbs_BezierCurve,
-    GeomAbs_BSplineCurve,
     GeomAbs_C2,
     GeomAbs_Circle,
     GeomAbs_Ellipse,
@@ -64,9 +62,6 @@ from .bezier import BezierFitError, bezier_chain
 
 # Fractions of an edge's parameter range at which the dihedral angle is measured.
 _DIHEDRAL_SAMPLES = np.linspace(0.0, 1.0, 7)[1:-1]
-
-CURVE_KINDS = {GeomAbs_Line: "line", GeomAbs_Circle: "circle", GeomAbs_Ellipse: "ellipse",
-               GeomAbs_BSplineCurve: "bspline", GeomAbs_BezierCurve: "bezier"}
 
 
 _ANSI = re.compile(r"\x1b\[[0-9;]*m")
@@ -187,11 +182,6 @@ def bbox(shape) -> np.ndarray:
 
 def _xyz(p) -> list[float]:
     return [p.X(), p.Y(), p.Z()]
-
-
-def curve_kind(edge) -> str:
-    """"line", "circle", "ellipse", "bspline", "bezier" or "other" (offset, other, ...)."""
-    return CURVE_KINDS.get(BRepAdaptor_Curve(edge).GetType(), "other")
 
 
 def _evaluator(adaptor: BRepAdaptor_Curve):
