@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from ..curves import CurvesDocument, curves_bbox
+from ..curves import MAX_CURVE_ID, CurvesDocument, curves_bbox
 from ..errors import CadError
 from ..layout import MESH_FACE_ID, sha256_file
 from ..recipe import CadConfig
@@ -166,9 +166,6 @@ def _load_step(spec: ModelSpec, step_path: Path, cad: CadConfig, clock: _Clock, 
                     step_path)
     clock.lap("mesh")
     return CadModel(model_id=spec.model_id, curves=doc, mesh=mesh, timings=clock.done())
-
-
-MAX_CURVE_ID = 65535  # masks store curve ids as uint16 (raster.masks.MAX_CURVE_ID)
 
 
 def _check_curve_limits(curves, cad: CadConfig, path) -> None:

@@ -1,7 +1,7 @@
 """Parametric curve primitives (numpy only) and the ``curves.json`` schema."""
 
 from .primitives import CURVE_CLASS_IDS, CURVE_TYPES, BezierChain, Curve, Ellipse, Line, curves_bbox, sample_curves
-from .schema import SCHEMA, CurveSchemaError, CurvesDocument, curve_from_dict, curve_to_dict
+from .schema import MAX_CURVE_ID, SCHEMA, CurveSchemaError, CurvesDocument, curve_from_dict, curve_to_dict
 
 __all__ = ["CURVE_CLASS_IDS", "CURVE_TYPES", "BezierChain", "Curve", "Ellipse", "Line", "curves_bbox", "sample_curves",
-           "SCHEMA", "CurvesDocument", "CurveSchemaError", "curve_from_dict", "curve_to_dict"]
+           "MAX_CURVE_ID", "SCHEMA", "CurvesDocument", "CurveSchemaError", "curve_from_dict", "curve_to_dict"]

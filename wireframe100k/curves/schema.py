@@ -18,6 +18,8 @@ import numpy as np
 from .primitives import BezierChain, Curve, Ellipse, Line
 
 SCHEMA = "wireframe100k.curves/1"
+# The largest curve id: the masks store curve ids as uint16 (CAD stage and masks check it).
+MAX_CURVE_ID = int(np.iinfo(np.uint16).max)
 _UNIT_TOL = 1e-6
 
 

@@ -49,7 +49,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..cameras import Camera
-from ..curves import Curve, CurvesDocument
+from ..curves import MAX_CURVE_ID, Curve, CurvesDocument
 from ..errors import MaskError
 from ..recipe import MaskConfig
 
@@ -66,7 +66,6 @@ _TABLE_PER_PIECE = 1024
 _MAX_SAMPLES = 1 << 18
 # Equal-length pieces of a curve that get their own sample spacing (from their own nearest depth).
 _PIECES = 8
-MAX_CURVE_ID = np.iinfo(np.uint16).max
 # Padding of PreparedCurves.faces: no face id (face maps hold >= -1).
 _NO_FACE = -2
 # Reach of the outline test (``VisibilityTest._beside_occluders``), pixels: an outline between a
