@@ -209,12 +209,7 @@ def encode_curve_pixels(yx: np.ndarray, ids: np.ndarray) -> bytes:
 
 def decode_curve_pixels(data: bytes) -> tuple[np.ndarray, np.ndarray]:
     """``yx`` (N, 2) uint16 and ``id`` (N,) uint16 from NPZ bytes."""
-    try:  # np.load's NpzFile costs twice this per file, and a view has one
-        with zipfile.ZipFile(io.BytesIO(data)) as z:
-            yx, ids = (np.lib.format.read_array(io.BytesIO(z.read(f"{k}.npy")), allow_pickle=False)
-                       for k in ("yx", "id"))
-    except Exception as e:
-        raise LayoutError(f"not a readable curves.npz ({e})") from None
+    yx, ids = _read_npz(data, ("yx", "id"), "curves.npz")
     if yx.ndim != 2 or yx.shape[1:] != (2,) or ids.shape != (len(yx),):
         raise LayoutError(f"curves.npz arrays have shapes yx {yx.shape}, id {ids.shape}")
     return yx, ids
@@ -255,6 +250,16 @@ def _deterministic_npz(arrays: dict) -> bytes:
     return buf.getvalue()
 
 
+def _read_npz(data: bytes, names, what: str) -> tuple[np.ndarray, ...]:
+    """The arrays ``names`` of NPZ bytes, in that order, or ``LayoutError`` naming ``what``."""
+    try:  # np.load's NpzFile costs twice this per file, and a view has one
+        with zipfile.ZipFile(io.BytesIO(data)) as z:
+            return tuple(np.lib.format.read_array(io.BytesIO(z.read(f"{k}.npy")), allow_pickle=False)
+                         for k in names)
+    except Exception as e:
+        raise LayoutError(f"not a readable {what} ({e})") from None
+
+
 def encode_curves2d(ids: np.ndarray, offsets: np.ndarray, uv: np.ndarray) -> bytes:
     """Deterministic NPZ bytes of a view's visible curve pieces as 2D polylines: ``id`` (P,) uint16
     (the curve of each piece, pieces in order of id, then along the curve), ``offsets`` (P + 1,)
@@ -270,12 +275,7 @@ def encode_curves2d(ids: np.ndarray, offsets: np.ndarray, uv: np.ndarray) -> byt
 
 def decode_curves2d(data: bytes) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(``id`` (P,) uint16, ``offsets`` (P + 1,) int64, ``uv`` (M, 2) float32) from NPZ bytes."""
-    try:
-        with zipfile.ZipFile(io.BytesIO(data)) as z:
-            ids, offsets, uv = (np.lib.format.read_array(io.BytesIO(z.read(f"{k}.npy")), allow_pickle=False)
-                                for k in ("id", "offsets", "uv"))
-    except Exception as e:
-        raise LayoutError(f"not a readable curves2d.npz ({e})") from None
+    ids, offsets, uv = _read_npz(data, ("id", "offsets", "uv"), "curves2d.npz")
     if uv.ndim != 2 or uv.shape[1:] != (2,) or offsets.shape != (len(ids) + 1,) or \
             (len(offsets) and (offsets[0] != 0 or offsets[-1] != len(uv))):
         raise LayoutError(f"curves2d.npz arrays have shapes id {ids.shape}, offsets {offsets.shape}, uv {uv.shape}")

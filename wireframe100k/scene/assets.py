@@ -208,7 +208,5 @@ def pin_cache(cache_dir, out_path, val_fraction: float = 0.1, test_fraction: flo
     data = {"schema": PINNED_SCHEMA, "source": source, "root": "cache", "assets": entries}
     out = Path(out_path)
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}")
-    tmp.write_text(json.dumps(data, indent=2) + "\n")
-    os.replace(tmp, out)
+    layout.atomic_write(out, (json.dumps(data, indent=2) + "\n").encode())
     return data
