@@ -389,6 +389,12 @@ class Recipe(_Section):
         work = (self.views.width * self.views.height / 512**2) * max(1.0, self.render.samples / 16)
         return RENDER_TIMEOUT_BASE_S + RENDER_TIMEOUT_S_PER_VIEW * self.views.count * work
 
+    @property
+    def render_settings(self) -> RenderConfig:
+        """``render`` with ``model_timeout_s`` set to ``render_timeout_s``: what a RenderWorker of
+        this recipe runs with."""
+        return self.render.model_copy(update={"model_timeout_s": self.render_timeout_s})
+
     def with_overrides(self, **sections) -> Recipe:
         """A copy with some fields of some sections replaced: ``with_overrides(views={"count": 4})``."""
         data = self.model_dump()

@@ -165,7 +165,6 @@ class Manifest:
         self.every = max(MANIFEST_EVERY_SHARDS_MIN, len(plan.shards) // MANIFEST_WRITES)
         self.unwritten = 0
         self.written_at = 0.0
-        self.writes = 0
 
     def add(self, index: int, rec: dict) -> None:
         self.entries[index] = shard_entry(rec)
@@ -193,15 +192,18 @@ class Manifest:
                            "stage_seconds": stage_totals},
                 "complete": len(self.entries) == len(self.plan.shards)}
 
+    def failure_list(self) -> list[dict]:
+        """The build's failures in shard order: the lines of ``failures.jsonl``."""
+        return [f for i in sorted(self.failures) for f in self.failures[i]]
+
     def flush(self, force: bool = False) -> bool:
         now = time.monotonic()
         if not force and self.unwritten < self.every and now - self.written_at < MANIFEST_EVERY_S:
             return False
         write_atomic(self.fs, f"{self.root}/{MANIFEST}", json.dumps(self.to_dict(), separators=(",", ":")).encode())
-        lines = [json.dumps(f) + "\n" for i in sorted(self.failures) for f in self.failures[i]]
+        lines = [json.dumps(f) + "\n" for f in self.failure_list()]
         write_atomic(self.fs, f"{self.root}/{FAILURES}", "".join(lines).encode())
         self.unwritten, self.written_at = 0, now
-        self.writes += 1
         return True
 
 
@@ -371,9 +373,10 @@ def build_split(recipe: Recipe, recipe_text: str, out_url: str, executor, thread
     finally:
         bar.close()
         manifest.flush(force=True)
-    if manifest.to_dict()["complete"]:
+    written = manifest.to_dict()  # what the forced flush just wrote
+    if written["complete"]:
         remove_work_area(fs, root)
-    write_datasheet(fs, root, plan)
+    write_datasheet(fs, root, plan, written, manifest.failure_list())
     summary.seconds = time.time() - t0
     return summary
 

@@ -25,7 +25,6 @@ import os
 import shutil
 import tarfile
 import time
-import uuid
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -34,7 +33,7 @@ import fsspec
 
 from ..layout import encode_json
 from .pipeline import ModelFailure, ModelResult
-from .shards import TMP_MARK, model_files, shard_name, write_tar
+from .shards import model_files, shard_stem, write_atomic, write_atomic_with, write_tar
 
 WORK_DIR = "_work"
 LOGS_DIR = "_logs"
@@ -43,7 +42,7 @@ CHECKPOINT_SCHEMA = "wireframe100k.model-checkpoint/1"
 
 def model_log_name(index: int, model_id: str) -> str:
     """Where a failed model's log lives, relative to the split: ``_logs/shard-NNNNNN/<id>.log``."""
-    return f"{LOGS_DIR}/{shard_name(index)[:-4]}/{model_id}.log"
+    return f"{LOGS_DIR}/{shard_stem(index)}/{model_id}.log"
 
 
 @contextmanager
@@ -84,15 +83,9 @@ class ModelCheckpoints:
         self.root = root.rstrip("/")
         self.index = index
         self.recipe_hash = recipe_hash
-        self.dir = f"{self.root}/{WORK_DIR}/{shard_name(index)[:-4]}"
+        self.dir = f"{self.root}/{WORK_DIR}/{shard_stem(index)}"
         self.restored: list[str] = []  # model ids taken from checkpoints by this job
         self._device_of: dict[str, str] = {}  # model id -> the Cycles backend that rendered it
-
-    def _write(self, path: str, write: Callable) -> None:
-        tmp = f"{path}{TMP_MARK}{uuid.uuid4().hex[:8]}"
-        with self.fs.open(tmp, "wb") as f:
-            write(f)
-        self.fs.mv(tmp, path)
 
     def meta(self, model_id: str) -> dict | None:
         """The checkpoint record of ``model_id`` for this recipe, or None."""
@@ -135,13 +128,13 @@ class ModelCheckpoints:
         self.fs.makedirs(self.dir, exist_ok=True)
         if result.ok:
             members = model_files(result.model_id, result.model_dir)
-            self._write(f"{self.dir}/{result.model_id}.tar", lambda f: write_tar(f, members))
+            write_atomic_with(self.fs, f"{self.dir}/{result.model_id}.tar", lambda f: write_tar(f, members))
         meta = {"schema": CHECKPOINT_SCHEMA, "recipe_hash": self.recipe_hash, "model_id": result.model_id,
                 "stage_seconds": result.stage_seconds, "views": result.views, "qa": result.qa,
                 "failure": None if result.ok else result.failure.to_dict(), "device": device,
                 "attempts": result.attempts, "flags": result.flags,
                 "host": os.uname().nodename, "pid": os.getpid(), "time": time.time()}
-        self._write(f"{self.dir}/{result.model_id}.json", lambda f: f.write(encode_json(meta)))
+        write_atomic(self.fs, f"{self.dir}/{result.model_id}.json", encode_json(meta))
         if device:
             self._device_of[result.model_id] = device
 
@@ -154,7 +147,7 @@ class ModelCheckpoints:
                 f"\n--- log records of its stages ---\n{stage_log or '(none)'}\n"
                 + (f"\n--- Blender's output while it rendered ---\n{blender_log}" if blender_log else ""))
         self.fs.makedirs(path.rsplit("/", 1)[0], exist_ok=True)
-        self._write(path, lambda fh: fh.write(text.encode()))
+        write_atomic(self.fs, path, text.encode())
         return path
 
     def build(self, model_id: str, model_dir: Path, worker, build: Callable[[], ModelResult]) -> ModelResult:

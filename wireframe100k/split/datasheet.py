@@ -9,7 +9,6 @@ Made from ``manifest.json`` and the build plan alone: no shard is read.
 
 from __future__ import annotations
 
-import json
 from collections import Counter
 
 from .shards import write_atomic
@@ -97,14 +96,9 @@ def datasheet_text(manifest: dict, plan, failures: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def write_datasheet(fs, root: str, plan) -> str:
-    """Write ``README.md`` into the split folder from its manifest and failures; returns its path."""
-    with fs.open(f"{root}/manifest.json", "rb") as f:
-        manifest = json.loads(f.read())
-    failures = []
-    if fs.exists(f"{root}/failures.jsonl"):
-        with fs.open(f"{root}/failures.jsonl", "rb") as f:
-            failures = [json.loads(line) for line in f.read().decode().splitlines() if line.strip()]
+def write_datasheet(fs, root: str, plan, manifest: dict, failures: list[dict]) -> str:
+    """Write ``README.md`` into the split folder from its manifest and failures (as the build wrote
+    them to ``manifest.json`` and ``failures.jsonl``); returns its path."""
     path = f"{root}/{DATASHEET}"
     write_atomic(fs, path, datasheet_text(manifest, plan, failures).encode())
     return path

@@ -21,14 +21,14 @@ from dataclasses import dataclass
 
 from ..errors import BuildError
 from ..proc import process_start_ticks
-from .shards import shard_name, write_atomic
+from .shards import RECORDS_DIR, shard_name, shard_stem, write_atomic
 
 HEARTBEAT_S = 30.0
 TTL_S = 300.0  # ten heartbeats: a busy file system or a paused VM does not lose a lease
 
 
 def lease_path(root: str, index: int) -> str:
-    return f"{root}/_shards/{shard_name(index)[:-4]}.lease"
+    return f"{root}/{RECORDS_DIR}/{shard_stem(index)}.lease"
 
 
 def _job_id() -> str | None:

@@ -40,18 +40,17 @@ from ..recipe import Recipe
 from .checkpoint import ModelCheckpoints
 from .lease import Lease
 from .pipeline import ModelResult, build_model
-from .shards import model_files, shard_name, write_atomic, write_shard_stream
+from .shards import RECORDS_DIR, model_files, shard_name, shard_stem, write_atomic, write_shard_stream
 
-RECORDS_DIR = "_shards"
 RECORD_SCHEMA = "wireframe100k.shard-record/2"
 
 
 def record_name(index: int) -> str:
-    return f"{RECORDS_DIR}/{shard_name(index)[:-4]}.json"
+    return f"{RECORDS_DIR}/{shard_stem(index)}.json"
 
 
 def qa_name(index: int) -> str:
-    return f"{RECORDS_DIR}/{shard_name(index)[:-4]}.qa.json"
+    return f"{RECORDS_DIR}/{shard_stem(index)}.qa.json"
 
 
 @dataclass(frozen=True)
@@ -124,9 +123,8 @@ def _run_shard_job(job: ShardJob, progress, fs, root: str) -> dict:
     # A partial rebuild keeps every other model as the old record has it: packed in the old tar,
     # or failed (a non-transient failure is not retried by --retry-failed).
     skip = planned - job.only_models if old_record is not None else set()
-    render_cfg = job.recipe.render.model_copy(update={"model_timeout_s": job.recipe.render_timeout_s})
     with tempfile.TemporaryDirectory(prefix=f"wf100k-shard{job.index:06d}-") as work:
-        with RenderWorker(render_cfg, threads=job.threads, device=job.device) as worker, \
+        with RenderWorker(job.recipe.render_settings, threads=job.threads, device=job.device) as worker, \
                 CadWorker() as cad_worker:
             for spec in job.specs:
                 if spec.model_id in skip:

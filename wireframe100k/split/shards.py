@@ -16,7 +16,7 @@ import hashlib
 import io
 import tarfile
 import uuid
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -24,10 +24,18 @@ import fsspec
 
 SHARD_PATTERN = "shard-{:06d}.tar"
 TMP_MARK = ".tmp-"
+# The split's folder of per-shard records, QA figures and leases (named by ``shard_stem``).
+RECORDS_DIR = "_shards"
 
 
 def shard_name(index: int) -> str:
     return SHARD_PATTERN.format(index)
+
+
+def shard_stem(index: int) -> str:
+    """``shard-NNNNNN``: the shard's name without ``.tar``, which its record, QA, lease, work and
+    log names share."""
+    return shard_name(index)[:-len(".tar")]
 
 
 @dataclass(frozen=True)
@@ -132,7 +140,12 @@ def write_shard_stream(out_url: str, index: int, members: Iterable[tuple[str, Me
 def write_atomic(fs, path: str, data: bytes) -> None:
     """Write ``data`` on filesystem ``fs`` under a unique temporary name beside ``path``, then
     move it to ``path``: readers see the whole file or none, and a crash leaves only a ``.tmp-``."""
+    write_atomic_with(fs, path, lambda f: f.write(data))
+
+
+def write_atomic_with(fs, path: str, write: Callable) -> None:
+    """``write_atomic`` of what ``write(f)`` writes to the open file ``f`` (a tar streamed in)."""
     tmp = f"{path}{TMP_MARK}{uuid.uuid4().hex[:8]}"
     with fs.open(tmp, "wb") as f:
-        f.write(data)
+        write(f)
     fs.mv(tmp, path)

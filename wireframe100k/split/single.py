@@ -31,8 +31,7 @@ def render_single(input_text: str, out_dir, recipe: Recipe, mesh: str | None = N
         raise BuildError("output folder is not writable", path=out_dir.parent)
     spec = spec_from_input(input_text, mesh=mesh)
     tmp = out_dir.with_name(f".{out_dir.name}.tmp-{os.getpid()}")
-    render_cfg = recipe.render.model_copy(update={"model_timeout_s": recipe.render_timeout_s})
-    with RenderWorker(render_cfg, threads=threads_per_worker(1, threads or recipe.render.threads)) as w:
+    with RenderWorker(recipe.render_settings, threads=threads_per_worker(1, threads or recipe.render.threads)) as w:
         result = build_model(spec, recipe, tmp, w)
     if not result.ok:
         f = result.failure
