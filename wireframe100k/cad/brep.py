@@ -7,12 +7,12 @@ Everything here is in the CAD frame (the STEP file's units, usually mm). The cal
 - ``unique_edges(shape)`` -> the canonical edge order: ``TopExp.MapShapes(shape, TopAbs_EDGE)``
   over the whole shape; the curve id is the 0-based index in that map;
 - ``edge_curve(edge_id, edge, tolerance)`` -> a ``Line``, ``Ellipse`` or ``BezierChain``;
-- ``edge_flags(shape, edges, sharp_angle_deg)`` -> (sharp, seam) per edge, from the faces around it;
 - ``triangulate(shape, linear, angular)`` -> vertices, faces, vertex normals, outward-facing, and
   the B-rep face index of each triangle (``TopExp.MapShapes(shape, TopAbs_FACE)`` order, 0-based), and
   the number of faces that failed to triangulate even after healing (``ShapeFix_Shape``);
 - ``edge_faces(shape, edges)`` -> the B-rep face indices (same order) each edge bounds;
-- ``edge_dihedrals(shape, edges)`` -> the dihedral angle along each edge (min, median, max).
+- ``edge_dihedrals(shape, edges)`` -> per edge, how it is judged, the dihedral angle along it (min,
+  median, max) and whether it is a seam; ``is_sharp`` the geometric sharp flag from them.
 
 Curve direction follows the edge's underlying 3D curve and its parameter range
 (``BRepAdaptor_Curve.FirstParameter .. LastParameter``), not the edge's orientation in one face:
@@ -305,29 +305,6 @@ def _edge_face_ancestors(shape):
     return ancestors
 
 
-def edge_flags(shape, edges, sharp_angle_deg: float) -> list[tuple[bool, bool]]:
-    """(sharp, seam) for each ``(id, edge)`` of ``edges``.
-
-    ``seam``: the edge is closed on one of its faces (``BRep_Tool.IsClosed``: a periodic face's
-    seam). ``sharp``: the outward normals of the faces on its two sides differ by more than
-    ``sharp_angle_deg`` somewhere along it (a seam compares the face with itself across the seam),
-    or it bounds a single face (an open shell's border). An edge on no face (a free wire) is not
-    sharp: nothing is rendered there.
-    """
-    ancestors = _edge_face_ancestors(shape)
-    out = []
-    for _, edge in edges:
-        sides, seam = _edge_sides(edge, ancestors)
-        if not sides:
-            sharp = False
-        elif len(sides) == 1:
-            sharp = True
-        else:
-            sharp = max(_dihedral_samples(sides, BRepAdaptor_Curve(edge)), default=0.0) > sharp_angle_deg
-        out.append((sharp, seam))
-    return out
-
-
 def heal(shape) -> tuple[TopoDS_Shape, list[int] | None]:
     """A copy of ``shape`` repaired by ``ShapeFix_Shape`` (wires closed and ordered, small edges and
     gaps removed, tolerances fixed), for meshing, and for each of its faces (canonical order) the
@@ -353,26 +330,36 @@ def heal(shape) -> tuple[TopoDS_Shape, list[int] | None]:
     return healed, (None if any(o is None for o in origin) else origin)
 
 
-def edge_dihedrals(shape, edges) -> list[tuple[str, tuple[float, float, float] | None]]:
-    """How each ``(id, edge)`` of ``edges`` can be judged sharp, and the dihedral angle along it:
-    ("dihedral", (min, median, max) degrees) over the samples where ``edge_flags`` measures it (the
-    largest angle between the outward normals of its sides at each sample; a seam compares its
-    face with itself), ("boundary", None) for an edge bounding a single face (an open shell's
-    border, sharp by definition), ("free", None) for an edge on no face."""
+def edge_dihedrals(shape, edges) -> list[tuple[str, tuple[float, float, float] | None, bool]]:
+    """How each ``(id, edge)`` of ``edges`` can be judged sharp, the dihedral angle along it, and
+    whether it is a seam: ("dihedral", (min, median, max) degrees, seam) over the samples where
+    two sides have a normal (the largest angle between the outward normals of its sides at each
+    sample; a seam compares its face with itself across the seam), ("boundary", None, seam) for
+    an edge bounding a single face (an open shell's border), ("free", None, False) for an edge
+    on no face. ``seam``: the edge is closed on one of its faces (``BRep_Tool.IsClosed``: a
+    periodic face's seam)."""
     ancestors = _edge_face_ancestors(shape)
     out = []
     for _, edge in edges:
-        sides, _ = _edge_sides(edge, ancestors)
+        sides, seam = _edge_sides(edge, ancestors)
         if not sides:
-            out.append(("free", None))
+            out.append(("free", None, seam))
             continue
         if len(sides) == 1:
-            out.append(("boundary", None))
+            out.append(("boundary", None, seam))
             continue
         angles = _dihedral_samples(sides, BRepAdaptor_Curve(edge))
         stats = (float(min(angles)), float(np.median(angles)), float(max(angles))) if angles else (0.0, 0.0, 0.0)
-        out.append(("dihedral", stats))
+        out.append(("dihedral", stats, seam))
     return out
+
+
+def is_sharp(test: str, dihedral_deg: tuple[float, float, float] | None, sharp_angle_deg: float) -> bool:
+    """The geometric sharp flag from ``edge_dihedrals``: the outward normals of the faces on the
+    edge's two sides differ by more than ``sharp_angle_deg`` somewhere along it, or it bounds a
+    single face (an open shell's border). An edge on no face (a free wire) is not sharp: nothing is
+    rendered there."""
+    return test == "boundary" or (test == "dihedral" and dihedral_deg[2] > sharp_angle_deg)
 
 
 def edge_faces(shape, edges) -> list[tuple[int, ...]]:

@@ -123,10 +123,10 @@ def _load_step(spec: ModelSpec, step_path: Path, cad: CadConfig, clock: _Clock, 
     edges = [e for e, k in zip(edges, keep) if k]
     curves = [c for c, k in zip(curves, keep) if k]
     _check_curve_limits(curves, cad, step_path)
-    flags = brep.edge_flags(shape, edges, cad.sharp_angle_deg)
+    dihedrals = brep.edge_dihedrals(shape, edges)
+    flags = [(brep.is_sharp(test, angles, cad.sharp_angle_deg), seam) for test, angles, seam in dihedrals]
     faces = {c.id: f for c, f in zip(curves, brep.edge_faces(shape, edges))}
-    sharpness = {c.id: {"test": test, "dihedral_deg": angles}
-                 for c, (test, angles) in zip(curves, brep.edge_dihedrals(shape, edges))}
+    sharpness = {c.id: {"test": test, "dihedral_deg": angles} for c, (test, angles, _) in zip(curves, dihedrals)}
     sharp = _abc_sharp(spec, shape, curves, cad, brep, side)
     sharp_source = "geometry"
     # Curve ids are always the STEP's edge-map indices; they are ABC's feature indices only when
