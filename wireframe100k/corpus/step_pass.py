@@ -16,13 +16,10 @@ STEP file that crashes OpenCASCADE fails that model only (``step_error``: the ch
 from __future__ import annotations
 
 import logging
-import multiprocessing as mp
 import time
-from concurrent.futures import ProcessPoolExecutor
-from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 
-from ..proc import die_with_parent
+from ..proc import ChildLost, SupervisedChild, serve_requests
 
 log = logging.getLogger(__name__)
 
@@ -67,29 +64,29 @@ def read_step_facts(folder: str, part: str) -> dict:
     return row
 
 
+def _read_facts(payload) -> dict:
+    return read_step_facts(*payload)
+
+
+def _serve(conn) -> None:
+    serve_requests(conn, _read_facts)
+
+
 class StepReader:
-    """A one-process pool that reads STEP facts; replaced when its process dies."""
+    """Reads STEP facts in a supervised child process (``proc.SupervisedChild``), replaced when it
+    dies."""
 
     def __init__(self):
-        self._pool = None
-
-    def _new(self):
-        return ProcessPoolExecutor(max_workers=1, mp_context=mp.get_context("spawn"), initializer=die_with_parent)
+        self._child = SupervisedChild(_serve, name="STEP reader")
 
     def __call__(self, folder: Path, part: str) -> dict:
-        if self._pool is None:
-            self._pool = self._new()
         try:
-            return self._pool.submit(read_step_facts, str(folder), part).result()
-        except BrokenProcessPool:
-            self._pool.shutdown(wait=False)
-            self._pool = None
+            return self._child.call((str(folder), part), None, f"reading {folder}")
+        except ChildLost:
             return {"step_reads": False, "step_error": "the STEP reader process died (a crash in OpenCASCADE)"}
 
     def close(self):
-        if self._pool is not None:
-            self._pool.shutdown()
-            self._pool = None
+        self._child.stop()
 
 
 def step_rows(chunk_dir: Path, stat_rows: list[dict]) -> list[dict]:
