@@ -88,16 +88,20 @@ def prepare_out_dir(out_dir: Path) -> None:
 def cycles_devices() -> dict[str, list[str]]:
     """Names of the devices Cycles can use, by GPU backend (``GPU_BACKENDS``), as this process
     sees them (``CUDA_VISIBLE_DEVICES`` applies); backends not compiled into Blender are absent."""
+    return {backend: names for backend, names in _probe_backends()}
+
+
+def _probe_backends():
+    """Yield (backend, device names) for each GPU backend compiled into Blender, in
+    ``GPU_BACKENDS`` order, with Cycles' preferences set to that backend while it is yielded."""
     prefs = bpy.context.preferences.addons["cycles"].preferences
-    out = {}
     for backend in GPU_BACKENDS:
         try:
             prefs.compute_device_type = backend
         except TypeError:  # not compiled into this Blender
             continue
         prefs.get_devices()
-        out[backend] = [d.name for d in prefs.devices if d.type == backend]
-    return out
+        yield backend, [d.name for d in prefs.devices if d.type == backend]
 
 
 def select_device(device: str) -> str:
@@ -107,16 +111,14 @@ def select_device(device: str) -> str:
     Cycles found; ``auto`` without one renders on the CPU."""
     if device == "cpu":
         return "CPU"
-    found = cycles_devices()
-    for backend in GPU_BACKENDS:
-        if found.get(backend):
-            prefs = bpy.context.preferences.addons["cycles"].preferences
-            prefs.compute_device_type = backend
-            prefs.get_devices()
-            for d in prefs.devices:
+    # the first backend with a device; the later ones are not probed (a build selects per model)
+    for backend, names in _probe_backends():
+        if names:
+            for d in bpy.context.preferences.addons["cycles"].preferences.devices:
                 d.use = d.type == backend
             return backend
     if device == "gpu":
+        found = cycles_devices()
         visible = os.environ.get("CUDA_VISIBLE_DEVICES")
         raise RenderError(
             f"render.device is 'gpu' (or --gpus was given) but Cycles finds no GPU: backends in this "
