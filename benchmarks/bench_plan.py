@@ -72,11 +72,11 @@ def run(n_models: int) -> dict:
         records_s = time.perf_counter() - t
         manifest = Manifest(fs, root, plan, "name: bench-plan\n")
         cpu, t = time.process_time(), time.perf_counter()
-        manifest.flush(force=True)  # as a build's start writes it
+        writes = int(manifest.flush(force=True))  # as a build's start writes it
         for i, rec in enumerate(records):  # the driver, as each shard completes
             manifest.add(i, rec)
-            manifest.flush()
-        manifest.flush(force=True)
+            writes += manifest.flush()
+        writes += manifest.flush(force=True)
         driver_s, driver_cpu = time.perf_counter() - t, time.process_time() - cpu
         t = time.perf_counter()
         manifest.flush(force=True)
@@ -90,7 +90,7 @@ def run(n_models: int) -> dict:
     return {"models": n_models, "shards": len(plan.shards), "plan_s": round(plan_s, 3),
             "plan_cpu_s": round(plan_cpu, 3), "records_written_s": round(records_s, 2),
             "manifest_bytes": size, "manifest_write_s": round(write_s, 4),
-            "manifest_writes": manifest.writes - 1, "driver_s": round(driver_s, 3),
+            "manifest_writes": writes, "driver_s": round(driver_s, 3),
             "driver_cpu_s": round(driver_cpu, 3), "resume_s": round(resume_s, 2),
             "resume_cpu_s": round(resume_cpu, 2)}
 
